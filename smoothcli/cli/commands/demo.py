@@ -6,6 +6,8 @@ import sys
 
 import click
 
+from smoothcli.cli.output import ExitCode
+
 SAMPLE_NAMES = ("sphere", "torus", "hemisphere", "quad_torus", "ellipse", "helix")
 
 
@@ -142,7 +144,7 @@ def demo(output, sample, iterations, lambda_, pass_band, as_json):
     except (OSError, SmoothcliError) as e:
         where = getattr(e, "filename", None) or output
         click.echo(f"{where}: {getattr(e, 'strerror', None) or e}", err=True)
-        sys.exit(1)
+        sys.exit(ExitCode.FAILED)
 
     rows = result["rows"]
     if as_json:

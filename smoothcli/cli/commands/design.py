@@ -8,7 +8,7 @@ from __future__ import annotations
 import click
 
 from smoothcli.cli.options import boundary_option, filter_option, weights_option
-from smoothcli.cli.output import fmt, json_safe
+from smoothcli.cli.output import ExitCode, fmt, json_safe
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 PLOT_MISSING = "--plot needs matplotlib, which is not installed: pip install 'smoothcli[plot]'"
@@ -135,7 +135,7 @@ def design(filter_, max_gain, as_json, plot, spectrum_path, weights, boundary, s
             import matplotlib  # noqa: F401
         except ImportError:
             click.echo(f"error: {PLOT_MISSING}", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
     from smoothcli.analysis.design import design as design_filter
     from smoothcli.analysis.design import plot_response, spectrum_figures
     from smoothcli.cli.commands.smooth import option_hint
@@ -163,13 +163,13 @@ def design(filter_, max_gain, as_json, plot, spectrum_path, weights, boundary, s
             spectrum = _spectrum(spectrum_path, weights, boundary, seed)
         except InputError as e:
             click.echo(f"{e.path or spectrum_path}: {e.problem}", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
         except OSError as e:
             click.echo(f"{e.filename or spectrum_path}: {e.strerror or e}", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
         except ParameterError as e:
             click.echo(f"{spectrum_path}: {e}", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
         figures = spectrum_figures(spectrum, d["lambda"], d["mu"], d["iterations"])
         d["spectrum"] = {"path": spectrum_path, **figures}
     if as_json:
@@ -185,6 +185,6 @@ def design(filter_, max_gain, as_json, plot, spectrum_path, weights, boundary, s
             plot_response(plot, d, spectrum)
         except OSError as e:
             click.echo(f"{plot}: {e.strerror or e}", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
     if not d["valid"]:
         click.echo("note: the smoothing commands refuse this filter (its figures above say why)", err=True)

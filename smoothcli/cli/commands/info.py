@@ -7,7 +7,7 @@ import sys
 import click
 
 from smoothcli.cli.options import FORMATS
-from smoothcli.cli.output import fmt, json_safe, one_line
+from smoothcli.cli.output import ExitCode, fmt, json_safe, one_line
 
 
 def _sources(sources):
@@ -112,4 +112,4 @@ def info(sources, as_json, format):
             console.print(_table(name, d))
     if as_json:
         click.echo(json.dumps(results, indent=2, allow_nan=False))
-    sys.exit(1 if failed else 0)
+    sys.exit(ExitCode.FAILED if failed else ExitCode.OK)

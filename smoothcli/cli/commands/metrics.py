@@ -15,7 +15,7 @@ import click
 
 from smoothcli.analysis.metric_keys import DEFAULT_SAMPLES, KEYS
 from smoothcli.cli.options import FORMATS, check_format
-from smoothcli.cli.output import fmt, one_line
+from smoothcli.cli.output import ExitCode, fmt, one_line
 
 # The people's table when several candidates share it and --only is not given: one size ratio (the most
 # telling that applies: volume, else enclosed area, area, length) and the main errors, short headers.
@@ -27,7 +27,6 @@ SUMMARY_CAPTION = ("{sizes}, radius: ratios candidate / reference; disp: rms_dis
                    "normal_error_deg; Hd: hausdorff_relative; rough: roughness (the reference's: {rough}). "
                    "--json or --csv give every figure; --only picks columns.")
 
-EXIT_OK, EXIT_FILE, EXIT_USAGE, EXIT_GATE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 GATE_KEYS = ("volume_ratio", "hausdorff_relative", "normal_error_deg")  # what the gates read
 
 HELP = f"""Measure how much each CANDIDATE shrank or deformed against REFERENCE.
@@ -304,14 +303,14 @@ def _emit(write):
     except BrokenPipeError:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
-        sys.exit(EXIT_OK)
+        sys.exit(ExitCode.OK)
     except OSError as e:
         try:
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (the flush at exit must not fail again)
         except OSError:
             pass
         click.echo(f"<stdout>: {e.strerror or one_line(e)}", err=True)
-        sys.exit(EXIT_FILE)
+        sys.exit(ExitCode.FAILED)
 
 
 def _results(rows, keys, as_json, as_csv, quiet, explicit, folders):
@@ -370,7 +369,7 @@ def metrics(reference, candidates, as_json, as_csv, only, max_volume_change, max
              samples, heatmap, heatmap_max, format, quiet, debug)
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+        sys.exit(ExitCode.INTERRUPTED)
 
 
 def _jobs(reference, candidates):
@@ -463,7 +462,7 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
                         err(failure(name(ref_path), e))
                         failed = True
                         if not folders:  # without its reference no candidate can be measured
-                            sys.exit(EXIT_FILE)
+                            sys.exit(ExitCode.FAILED)
                         continue
                 ref, cand = refs[ref_path], read(path)
                 m = compare(ref, cand, samples=samples, keys=needed)
@@ -489,8 +488,8 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
             progress.stop()
     _results(rows, keys, as_json, as_csv, quiet, only is not None, folders)
     if failed:
-        sys.exit(EXIT_FILE)
-    sys.exit(EXIT_GATE if broken else EXIT_OK)
+        sys.exit(ExitCode.FAILED)
+    sys.exit(ExitCode.GATE if broken else ExitCode.OK)
 
 
 def _write_heatmap(ref, cand, path, vmax):

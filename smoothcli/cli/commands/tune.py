@@ -11,7 +11,7 @@ import sys
 import click
 
 from smoothcli.cli.options import boundary_option, parse_pins, weights_option
-from smoothcli.cli.output import fmt
+from smoothcli.cli.output import ExitCode, fmt
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 METRICS = ("rms", "ev", "normal-error")
@@ -183,17 +183,17 @@ def tune(paths, filter_, metric, budget, weights, boundary, pinned, implicit, ma
         clean = _read(clean_path) if clean_path is not None else None
     except InputError as e:
         click.echo(str(e), err=True)
-        sys.exit(1)
+        sys.exit(ExitCode.FAILED)
     if clean is not None:
         if clean.vertices.shape != noisy.vertices.shape:
             (n, d), (m, e) = clean.vertices.shape, noisy.vertices.shape
             click.echo(f"{clean_path}: has {n} vertices in {d}D but {noisy_path} has {m} in {e}D; tune "
                        "needs the same vertices in the same order", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
         if clean.n_faces != noisy.n_faces:
             click.echo(f"{clean_path}: has {clean.n_faces} faces but {noisy_path} has {noisy.n_faces}; tune "
                        "needs the same connectivity", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
 
     import numpy as np
 
@@ -238,7 +238,7 @@ def tune(paths, filter_, metric, budget, weights, boundary, pinned, implicit, ma
             write_shape(smooth_shape(noisy, result.params["filter"], **_engine_kwargs(result.params)), output)
         except (InputError, OSError) as e:
             click.echo(str(e) if isinstance(e, InputError) else f"{output}: {e.strerror or e}", err=True)
-            sys.exit(1)
+            sys.exit(ExitCode.FAILED)
 
     if as_json:
         click.echo(json.dumps(res, indent=2, allow_nan=False))
