@@ -1,0 +1,169 @@
+"""Processing one task: read the source, transform the shape, write the output atomically, and the
+task's :class:`Result` (status, one-line message, notes, report entry).
+
+The three steps are separate, so that an executor can run them in different places: the process pool
+runs :meth:`Job.run` (all three) in a worker; an executor whose workers do not share the filesystem
+(Dask) reads the source's bytes and writes the output's itself, and runs only the shape-to-shape part
+(:meth:`Job.apply`) with :func:`recording` around it on the worker. Whatever fails, a task becomes one
+Result: a failure of one file never stops the batch.
+"""
+from __future__ import annotations
+
+import contextlib
+import inspect
+import os
+import sys
+import warnings
+from dataclasses import dataclass
+
+from smoothcli.cli.batch.report import written_entry
+from smoothcli.cli.batch.signals import NO_SIGNALS
+from smoothcli.cli.batch.tasks import FAILED, OK, STDIO, USAGE, BatchOptions, Result, Task, display
+from smoothcli.cli.output import one_line
+from smoothcli.errors import InputError, ParameterError
+
+
+def read_source(task: Task):
+    """The shape ``task`` reads (its file, or stdin in ``task.in_format``)."""
+    from smoothcli.io import read_shape
+
+    if task.source == STDIO:
+        return read_shape(sys.stdin.buffer, format=task.in_format)
+    return read_shape(task.source)
+
+
+def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
+    """Write ``shape`` to ``task.output`` atomically (creating its folder), or to stdout; a signal
+    during the write leaves no temporary file (``guard``: the run's StopSignals)."""
+    from smoothcli.io import write_shape
+
+    with guard.writing():
+        if task.output == STDIO:
+            write_shape(shape, sys.stdout.buffer, format=task.out_format)
+            sys.stdout.buffer.flush()
+        else:
+            parent = os.path.dirname(task.output)
+            if parent:
+                os.makedirs(parent, exist_ok=True)
+            write_shape(shape, task.output)
+
+
+def classify(e: Exception, task: Task):
+    """``(status, one-line message)`` of the failure ``e`` of ``task``.
+
+    Examples
+    --------
+    >>> classify(ParameterError("pinned index 99 >= 42 vertices"), Task(0, "a.ply", "o.ply"))
+    ('usage', 'a.ply: pinned index 99 >= 42 vertices')
+    >>> classify(InputError(None, "NaN or infinite vertex coordinates"), Task(0, "-", "o.ply"))
+    ('failed', '<stdin>: NaN or infinite vertex coordinates')
+    >>> classify(ZeroDivisionError("division by zero"), Task(0, "a.ply", "o.ply"))
+    ('failed', 'a.ply: ZeroDivisionError: division by zero')
+    """
+    name = display(task.source)
+    if isinstance(e, ParameterError):
+        return USAGE, f"{name}: {one_line(e)}"
+    if isinstance(e, InputError):
+        return FAILED, f"{e.path}: {e.problem}" if e.path else f"{name}: {e.problem}"
+    if isinstance(e, BrokenPipeError):
+        return FAILED, f"{display(task.output)}: broken pipe"
+    if isinstance(e, OSError):
+        return FAILED, f"{e.filename or name}: {e.strerror or one_line(e)}"
+    if isinstance(e, MemoryError):
+        return FAILED, f"{name}: out of memory"
+    # a bug or an unforeseen input: one line, never a traceback (unless --debug)
+    return FAILED, f"{name}: {type(e).__name__}: {one_line(e)}"
+
+
+@contextlib.contextmanager
+def recording(res: Result, task: Task, opts: BatchOptions):
+    """Run the block as the processing of ``task``: the warnings it gives become ``res.notes``
+    (UserWarnings; every warning with ``--debug``), and an exception becomes ``res.status`` and
+    ``res.message`` (and ``res.trace`` with ``--debug``) instead of propagating. KeyboardInterrupt and
+    SystemExit propagate.
+
+    Examples
+    --------
+    >>> res = Result(0, "ok")
+    >>> with recording(res, Task(0, "a.ply", "o.ply"), BatchOptions()):
+    ...     warnings.warn("a curve has no cotangents")
+    ...     raise InputError(None, "no faces")
+    >>> res.status, res.message, res.notes
+    ('failed', 'a.ply: no faces', [])
+    """
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield res
+        res.notes = [str(w.message) for w in caught if opts.debug or issubclass(w.category, UserWarning)]
+    except Exception as e:  # every failure of one file becomes one line; the batch goes on
+        res.status, res.message = classify(e, task)
+        if opts.debug and not isinstance(e, (InputError, ParameterError)):
+            import traceback
+
+            res.trace = traceback.format_exc()
+
+
+@dataclass(frozen=True)
+class Job:
+    """What a batch does to every task: ``transform(shape, **params) -> Shape`` under ``opts``.
+
+    ``transform`` must be a module-level function (worker processes get it by reference) that never
+    mutates its input. A Job is picklable, so an executor can send it to another process or machine.
+    """
+
+    transform: object
+    params: dict
+    opts: BatchOptions
+
+    @property
+    def accepts_callback(self) -> bool:
+        """Whether ``transform`` takes ``callback(i, n)`` (a per-iteration progress bar)."""
+        try:
+            sig = inspect.signature(self.transform)
+        except (TypeError, ValueError):
+            return False
+        return "callback" in sig.parameters or any(
+            p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
+
+    def apply(self, shape, callback=None):
+        """The transformed shape (pure: no file is read or written)."""
+        kw = dict(self.params)
+        if callback is not None:
+            kw["callback"] = callback
+        return self.transform(shape, **kw)
+
+    def run(self, task: Task, guard=NO_SIGNALS, callback=None) -> Result:
+        """Read, transform and write one file; never raises except KeyboardInterrupt/SystemExit.
+
+        Examples
+        --------
+        >>> import os, tempfile
+        >>> from smoothcli.cli.commands.smooth import smooth_shape
+        >>> d = tempfile.mkdtemp()
+        >>> job = Job(smooth_shape, {"filter": "taubin"}, BatchOptions())
+        >>> res = job.run(Task(0, os.path.join(d, "nope.ply"), os.path.join(d, "out.ply")))
+        >>> res.status, res.message.endswith("nope.ply: no such file")
+        ('failed', True)
+        """
+        res = Result(task.index, OK)
+        with recording(res, task, self.opts):
+            shape = read_source(task)
+            out = self.apply(shape, callback)
+            write_output(task, out, guard)
+            if self.opts.report:
+                res.report = written_entry(task, shape, out, self.params, self.opts)
+        return res
+
+    def preload(self) -> None:
+        """Import what every task needs, before forking workers, so that no worker pays for it again."""
+        import smoothcli.filters  # noqa: F401  (scipy.sparse and the engine: every transform uses them)
+        import smoothcli.io  # noqa: F401
+
+        try:
+            import smoothcli.kernels  # noqa: F401
+        except ImportError:
+            pass
+
+        if self.opts.report:
+            import smoothcli.analysis.metrics  # noqa: F401
