@@ -74,7 +74,8 @@ def glob_regex(pattern: str) -> re.Pattern:
                 continue
             body = pattern[i + 1:k]
             body = "^" + body[1:] if body.startswith("!") else body
-            out.append("[" + body.replace("\\", "\\\\") + "]")
+            # '\\' is a member; '[', '&', '~', '|' are escaped because re reserves them in sets
+            out.append("[" + re.sub(r"([\\\[&~|])", r"\\\1", body) + "]")
             i = k + 1
             continue
         else:
