@@ -4,7 +4,8 @@ Through CliRunner and real processes: pipes with '-', exit codes 0/1/2, a folder
 file (the others written and mirrored, one line naming it, exit 1), --fail-fast, --jobs 2 giving the
 bytes of --jobs 1, --skip-existing, refusing DEST == SOURCE and DEST inside a walked source, a worker
 that dies failing only its file, SIGINT/SIGTERM mid-run leaving no partial or temporary file, a write
-error leaving nothing behind, and --report over a batch.
+error leaving nothing behind, and --report over a batch. The batch package's units (planning, the glob
+translator, signals, processing one task, executors) are tested on their own in tests/cli/batch/.
 """
 import errno
 import hashlib
@@ -20,7 +21,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import icosphere, noisy, torus
 
-from smoothcli.cli.batch import BatchOptions, plan, run_batch
+from smoothcli.cli.batch import BatchOptions, run_batch
 from smoothcli.cli.commands.smooth import smooth_shape
 from smoothcli.cli.main import cli
 from smoothcli.cli.options import FORMATS
@@ -398,26 +399,6 @@ def test_report_over_a_batch(tree, tmp_path):
 def test_report_and_dest_both_on_stdout_is_refused(tree):
     r = run("taubin", tree / "a.obj", "-", "--report", "-")
     assert r.exit_code == 2 and "both want standard output" in r.stderr
-
-
-def test_plan_mirrors_and_names(tree, tmp_path):
-    tasks, missing, single = plan([str(tree)], str(tmp_path / "o"), BatchOptions())
-    assert not single and missing == []
-    assert [os.path.relpath(t.output, tmp_path / "o") for t in tasks] == [
-        "a.obj", "b.ply", "broken.ply", os.path.join("sub", "c.off"), os.path.join("sub", "deep", "d.ply")]
-    tasks, _, single = plan([str(tree / "a.obj")], str(tmp_path / "x.obj"), BatchOptions())
-    assert single and tasks[0].output == str(tmp_path / "x.obj")
-    tasks, _, single = plan([str(tree / "a.obj")], str(tmp_path / "newdir") + "/", BatchOptions())
-    assert not single and tasks[0].output == os.path.join(str(tmp_path / "newdir"), "a.obj")
-
-
-def test_pop_from_takes_only_the_batch_options():
-    kw = {"format": "ply", "glob": ("*.ply",), "jobs": 2, "skip_existing": True, "fail_fast": False,
-          "quiet": True, "debug": False, "report": None, "sigma": 0.3}
-    opts = BatchOptions.pop_from(kw, command="noise")
-    assert kw == {"sigma": 0.3}
-    assert (opts.format, opts.glob, opts.jobs, opts.skip_existing, opts.quiet, opts.command) == (
-        "ply", ("*.ply",), 2, True, True, "noise")
 
 
 def test_debug_shows_the_traceback_of_an_unexpected_error(tree, tmp_path, monkeypatch):
