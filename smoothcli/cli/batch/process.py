@@ -1,16 +1,17 @@
 """Processing one task: read the source, transform the shape, write the output atomically, and the
 task's :class:`Result` (status, one-line message, notes, report entry).
 
-The three steps are separate, so that an executor can run them in different places: the process pool
-runs :meth:`Job.run` (all three) in a worker; an executor whose workers do not share the filesystem
-(Dask) reads the source's bytes and writes the output's itself, and runs only the shape-to-shape part
-(:meth:`Job.apply`) with :func:`recording` around it on the worker. Whatever fails, a task becomes one
-Result: a failure of one file never stops the batch.
+The steps are separate, so that an executor can run them in different places: the process pool runs
+:meth:`Job.run` (read, transform, write) in a worker; an executor whose workers do not share the
+filesystem (Dask) reads the source's bytes itself, has a worker run :meth:`Job.run_bytes` (parse,
+transform, serialise: no file touched), and writes the returned bytes atomically itself. Both give the
+same bytes. Whatever fails, a task becomes one Result: a failure of one file never stops the batch.
 """
 from __future__ import annotations
 
 import contextlib
 import inspect
+import io
 import os
 import sys
 import warnings
@@ -46,6 +47,24 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
             if parent:
                 os.makedirs(parent, exist_ok=True)
             write_shape(shape, task.output)
+
+
+def decode(task: Task, data: bytes):
+    """The shape in ``data``, the bytes of ``task.source`` (read elsewhere); errors name the source."""
+    from smoothcli.io import format_of, read_shape
+
+    stream = io.BytesIO(data)
+    stream.name = display(task.source)  # read_shape names the file in its messages by the stream's name
+    return read_shape(stream, format=task.in_format or format_of(task.source))
+
+
+def encode(task: Task, shape) -> bytes:
+    """The bytes :func:`write_output` would write for ``shape`` (to be written elsewhere)."""
+    from smoothcli.io import format_of, write_shape
+
+    stream = io.BytesIO()
+    write_shape(shape, stream, format=task.out_format or format_of(task.output))
+    return stream.getvalue()
 
 
 def classify(e: Exception, task: Task):
@@ -154,6 +173,34 @@ class Job:
             if self.opts.report:
                 res.report = written_entry(task, shape, out, self.params, self.opts)
         return res
+
+    def run_bytes(self, task: Task, data: bytes):
+        """Transform the bytes of one source into the bytes of its output, touching no file: what a
+        worker that does not see the client's files runs. Returns ``(Result, bytes or None)``; the
+        bytes are those :meth:`run` writes, None when the task failed. Never raises except
+        KeyboardInterrupt/SystemExit.
+
+        Examples
+        --------
+        >>> from smoothcli.cli.commands.smooth import smooth_shape
+        >>> obj = b"v 0 0 0\\nv 1 0 0\\nv 0 1 0\\nv -1 0 0\\nv 0 -1 0\\nf 1 2 3\\nf 1 3 4\\nf 1 4 5\\nf 1 5 2\\n"
+        >>> job = Job(smooth_shape, {"filter": "laplacian", "iterations": 1, "boundary": "free"}, BatchOptions())
+        >>> res, out = job.run_bytes(Task(0, "star.obj", "smooth.obj"), obj)
+        >>> res.status, out.decode().splitlines()[1]
+        ('ok', 'v 0.5 0.0 0.0')
+        >>> res, out = job.run_bytes(Task(0, "star.obj", "smooth.obj"), b"v 0 0 0\\nf 1 2 3\\n")
+        >>> res.status, res.message.startswith("star.obj: face 1"), out
+        ('failed', True, None)
+        """
+        res = Result(task.index, OK)
+        payload = None
+        with recording(res, task, self.opts):
+            shape = decode(task, data)
+            out = self.apply(shape)
+            payload = encode(task, out)
+            if self.opts.report:
+                res.report = written_entry(task, shape, out, self.params, self.opts)
+        return res, payload if res.status == OK else None
 
     def preload(self) -> None:
         """Import what every task needs, before forking workers, so that no worker pays for it again."""

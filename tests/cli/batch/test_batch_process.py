@@ -146,3 +146,44 @@ def test_a_failed_write_leaves_no_file_and_counts_as_writing(sphere, tmp_path, m
         with pytest.raises(InputError, match="No space left on device"):
             write_output(Task(0, sphere, str(tmp_path / "out" / "s.ply")), shape, signals)
     assert seen == [1] and os.listdir(tmp_path / "out") == []
+
+
+@pytest.fixture()
+def formats(tmp_path):
+    """The same noisy sphere in every format and encoding, a curve as a point list, and broken files."""
+    V, F = icosphere(2)
+    shape = Shape(noisy(V, F, seed=5), F)
+    root = tmp_path / "formats"
+    root.mkdir()
+    paths = []
+    for name, encoding in (("binary.ply", None), ("ascii.ply", "ascii"), ("m.obj", None), ("m.off", None),
+                           ("m.stl", None), ("ascii.stl", "ascii")):
+        write_shape(shape, str(root / name), encoding=encoding)
+        paths.append(str(root / name))
+    t = np.linspace(0, 4 * np.pi, 60)
+    helix = np.column_stack([np.cos(t), np.sin(t), t / 5]).tolist()
+    (root / "helix.xyz").write_text("".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in helix))
+    (root / "truncated.ply").write_bytes(open(root / "binary.ply", "rb").read()[:-100])
+    (root / "nan.xyz").write_text("0 0 0\nnan 0 0\n1 1 1\n")
+    write_shape(Shape(shape.vertices), str(root / "points.ply"))  # no faces or edges: the transform refuses it
+    return paths + [str(root / n) for n in ("helix.xyz", "truncated.ply", "nan.xyz", "points.ply")]
+
+
+def test_bytes_in_bytes_out_is_the_local_run(formats, tmp_path):
+    """What a worker without the client's files computes (Job.run_bytes) is what a local run writes,
+    byte for byte, and a broken file fails with the same line."""
+    job = Job(smooth_shape, {"filter": "taubin", "iterations": 4}, BatchOptions(report="r.json"))
+    statuses = []
+    for k, src in enumerate(formats):
+        task = Task(k, src, str(tmp_path / "out" / os.path.basename(src)))
+        local = job.run(task)
+        remote, payload = job.run_bytes(task, open(src, "rb").read())
+        assert (remote.status, remote.message, remote.notes) == (local.status, local.message, local.notes), src
+        statuses.append(local.status)
+        if local.status == OK:
+            assert payload == open(task.output, "rb").read(), src
+            assert remote.report == local.report
+        else:
+            assert payload is None and not os.path.exists(task.output) and local.message.startswith(src + ": ")
+    assert statuses == [OK] * 7 + [FAILED] * 3
+    assert sorted(os.listdir(tmp_path / "out")) == sorted(os.path.basename(p) for p in formats[:7])
