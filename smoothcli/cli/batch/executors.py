@@ -19,6 +19,12 @@ and whatever the executor reads from them), the number of tasks it will get, the
 and a per-iteration ``callback(i, n)`` for a single task (a progress bar; None when there is none).
 The registry holds factories as ``"module:attribute"`` so that naming one imports nothing until it is
 used (a local run never imports a cluster client).
+
+Where the work runs: the local executors call ``job.run(task, signals, callback)`` (read, transform,
+write). An executor whose workers do not see the client's files reads each source's bytes in the
+client, has a worker compute ``job.run_bytes(task, data) -> (Result, bytes)`` (a Job, a Task and a
+Result pickle), and writes the bytes to ``task.output`` atomically in the client, under
+``signals.writing()``; a Result whose status is not OK has no bytes.
 """
 from __future__ import annotations
 
