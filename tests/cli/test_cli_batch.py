@@ -293,6 +293,12 @@ def test_a_write_error_leaves_nothing(tree, tmp_path, monkeypatch):
     assert files(out) == {}  # no partial file, no temporary file
 
 
+def sigint_default():
+    """In the child: SIGINT as in a foreground job (a background job, e.g. a CI step, inherits it ignored,
+    and smoothcli rightly leaves an ignored signal alone)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cpu_seconds(pid):
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
@@ -319,7 +325,7 @@ def test_a_signal_mid_run_leaves_no_partial_file(tmp_path, sig, code):
     out.mkdir()
     (out / "old.ply").write_bytes(b"the previous output\n")
     p = subprocess.Popen([EXE, "laplacian", str(src), str(out / "old.ply"), "-n", "10000000", "--lambda", "0.01"],
-                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, preexec_fn=sigint_default)
     _wait_busy(p)
     p.send_signal(sig)
     assert p.wait(30) == code
@@ -343,7 +349,7 @@ def test_sigint_to_a_parallel_batch_stops_every_worker(tmp_path):
         write(tmp_path / "in" / f"m{k}.ply", noisy(V, F, seed=k), F)
     p = subprocess.Popen([EXE, "laplacian", str(tmp_path / "in"), str(tmp_path / "out"), "-n", "10000000",
                           "--jobs", "2", "--lambda", "0.01"], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=sigint_default)
     try:
         t0 = time.monotonic()
         while time.monotonic() - t0 < 60:  # both workers started and busy smoothing

@@ -19,10 +19,27 @@ from smoothcli.cli.batch.signals import StopSignals, Terminated, blocked, exit_c
 pytestmark = pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="POSIX signals")
 
 
+def default_handlers():
+    """SIGINT and SIGTERM as a shell's foreground job has them (a background job inherits SIGINT ignored,
+    and StopSignals rightly leaves an ignored signal alone)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@pytest.fixture(autouse=True)
+def foreground():
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    default_handlers()
+    yield
+    for s, h in old.items():
+        signal.signal(s, h)
+
+
 def child(body):
     """Run ``body`` in a fresh interpreter; returns (exit code, stdout, stderr)."""
     code = "import os, signal, sys, time\nfrom smoothcli.cli.batch.signals import *\n" + textwrap.dedent(body)
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                       preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     return p.returncode, p.stdout, p.stderr
 
 
