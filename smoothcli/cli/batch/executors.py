@@ -24,7 +24,9 @@ Where the work runs: the local executors call ``job.run(task, signals, callback)
 write). An executor whose workers do not see the client's files reads each source's bytes in the
 client, has a worker compute ``job.run_bytes(task, data) -> (Result, bytes)`` (a Job, a Task and a
 Result pickle), and writes the bytes to ``task.output`` atomically in the client, under
-``signals.writing()``; a Result whose status is not OK has no bytes.
+``signals.writing()``; a Result whose status is not OK has no bytes. An executor that waits on other
+processes runs inside ``signals.supervising()``, so that Ctrl-C raises KeyboardInterrupt in its loop
+(to cancel the outstanding work) instead of ending the process at once.
 """
 from __future__ import annotations
 

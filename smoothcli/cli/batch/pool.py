@@ -152,7 +152,7 @@ class ProcessPool:
         pending = list(reversed(tasks))
         workers = []
         stop = False
-        with self.signals.pool():
+        with self.signals.supervising():
             try:
                 for _ in range(self.n_workers):
                     workers.append(new_worker())  # listed before it runs: killable

@@ -10,9 +10,10 @@ handler (inside a weakref callback or ``__del__``, or a library's catch-all, e.g
 compile), so the exit must not depend on it. Before such a hard exit the callbacks given to
 :meth:`StopSignals.on_stop` run (progress bars hide the cursor until they are closed).
 
-The parent of a worker pool raises instead (``with signals.pool():``; its loop is plain Python) so
-that it can stop the workers; a second signal exits at once. A worker process has its own object,
-made with ``worker=True``: it exits at once unless it is writing, and then raises :class:`Terminated`.
+A process that supervises workers (the pool's parent, a cluster client) raises instead
+(``with signals.supervising():``; its loop is plain Python) so that it can stop the workers; a second
+signal exits at once. A worker process of the local pool has its own object, made with
+``worker=True``: it exits at once unless it is writing, and then raises :class:`Terminated`.
 """
 from __future__ import annotations
 
@@ -120,7 +121,7 @@ class StopSignals:
         self.worker = worker
         self.signalled = 0  # a signal already turned into an exception in this process
         self._writing = 0  # > 0 while an output is being written (a temporary file exists)
-        self._pool = False  # this process is the parent of a worker pool
+        self._supervising = False  # this process runs workers (a pool, a cluster client)
         self._on_stop = []
         self._previous = None
 
@@ -144,14 +145,14 @@ class StopSignals:
             self._writing -= 1
 
     @contextlib.contextmanager
-    def pool(self):
-        """This process runs a worker pool during the block: the first signal raises (to stop the
-        workers), a second one exits at once."""
-        self._pool = True
+    def supervising(self):
+        """This process runs workers during the block: the first signal raises (so that the workers
+        are stopped and their temporary files removed), a second one exits at once."""
+        self._supervising = True
         try:
             yield
         finally:
-            self._pool = False
+            self._supervising = False
 
     def on_stop(self, callback) -> None:
         """Call ``callback()`` before a hard exit (a failing callback does not stop the exit)."""
@@ -159,7 +160,7 @@ class StopSignals:
 
     def _on_signal(self, signum, frame):
         code = ExitCode.TERMINATED if signum == signal.SIGTERM else ExitCode.INTERRUPTED
-        if not self._writing and (not self._pool or self.signalled):
+        if not self._writing and (not self._supervising or self.signalled):
             for callback in list(self._on_stop):
                 with contextlib.suppress(Exception):
                     callback()

@@ -105,10 +105,10 @@ def test_outside_a_write_the_process_ends_at_once(sig, code, word):
     assert (rc, out, err) == (code, "bar closed\n", f"smoothcli taubin: {word}; no partial output left\n")
 
 
-def test_a_pool_parent_raises_on_the_first_signal_and_exits_on_the_second():
+def test_a_supervisor_raises_on_the_first_signal_and_exits_on_the_second():
     rc, out, err = child("""
         with StopSignals("smoothcli noise") as s:
-            with s.pool():
+            with s.supervising():
                 try:
                     os.kill(os.getpid(), signal.SIGTERM)
                     time.sleep(5)
