@@ -80,13 +80,17 @@ def test_report_entry_measures_source_against_output(sphere, tmp_path):
     assert e["volume_ratio"] == e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12)
 
 
+def rejects(shape, lambda_):
+    """Test transform: a parameter this shape cannot take."""
+    raise ParameterError(f"lambda must be <= 1, got {lambda_}")
+
+
 def test_a_missing_source_and_a_bad_parameter(sphere, tmp_path):
     job = Job(smooth_shape, PARAMS, BatchOptions())
     res = job.run(Task(3, str(tmp_path / "nope.ply"), str(tmp_path / "o.ply")))
     assert (res.index, res.status, res.message) == (3, FAILED, f"{tmp_path / 'nope.ply'}: no such file")
-    bad = Job(smooth_shape, {**PARAMS, "pinned": (10_000,)}, BatchOptions())
-    res = bad.run(Task(0, sphere, str(tmp_path / "o.ply")))
-    assert res.status == USAGE and res.message.startswith(f"{sphere}: ") and "10000" in res.message
+    res = Job(rejects, {"lambda_": 1.5}, BatchOptions()).run(Task(0, sphere, str(tmp_path / "o.ply")))
+    assert (res.status, res.message) == (USAGE, f"{sphere}: lambda must be <= 1, got 1.5")
     assert not os.path.exists(tmp_path / "o.ply")
 
 
