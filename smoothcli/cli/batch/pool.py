@@ -31,7 +31,7 @@ def _die_with_parent():
 def _worker_main(conn, job, parent_pid, parent_ends):
     """Worker process: take tasks from ``conn`` one at a time and send back their Result."""
     try:
-        guard = StopSignals(worker=True).__enter__()  # the process ends with the worker: never left
+        guard = StopSignals(worker=True).install()  # never restored: the process ends with the loop
         unblock()  # blocked by the parent around the fork
         # A forked worker inherits the parent's ends of every worker's pipe: closed first thing, or it
         # would keep its own pipe open after the parent died and wait for a task forever.

@@ -125,9 +125,13 @@ class StopSignals:
         self._on_stop = []
         self._previous = None
 
-    def __enter__(self) -> "StopSignals":
+    def install(self) -> "StopSignals":
+        """Install the handlers for good (a worker process, which ends with them in place)."""
         self._previous = install(self._on_worker_signal if self.worker else self._on_signal)
         return self
+
+    def __enter__(self) -> "StopSignals":
+        return self.install()
 
     def __exit__(self, *exc) -> bool:
         if self._previous is not None:
