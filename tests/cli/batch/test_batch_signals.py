@@ -4,7 +4,6 @@ In this process where the handler raises (during a write, or in a pool's parent)
 where it ends the process (exit code, message, the on_stop callbacks). The end-to-end cases (a signal
 mid-write of a real run, a parallel batch) are in tests/cli/test_cli_batch.py.
 """
-import os
 import signal
 import subprocess
 import sys
@@ -17,6 +16,12 @@ import pytest
 from smoothcli.cli.batch.signals import StopSignals, Terminated, blocked, exit_code, stop_message
 
 pytestmark = pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="POSIX signals")
+
+
+def to_me(sig):
+    """Send ``sig`` to this thread (the main one): a signal sent to the process may be taken by another
+    thread (numba's, the test runner's), which has it neither blocked nor interrupted."""
+    signal.pthread_kill(threading.get_ident(), sig)
 
 
 def default_handlers():
@@ -50,7 +55,7 @@ def test_a_signal_during_a_write_raises_and_the_old_handlers_come_back(sig, exc,
         assert signal.getsignal(sig) != before[sig]
         with pytest.raises(exc) as raised:
             with signals.writing():
-                os.kill(os.getpid(), sig)
+                to_me(sig)
                 time.sleep(5)  # the handler raises before this ends
         assert type(raised.value) is exc and exit_code(raised.value) == code
         assert signals.signalled == sig
@@ -68,9 +73,9 @@ def test_nested_writes_count_and_an_ignored_signal_stays_ignored():
                 with signals.writing():
                     with signals.writing():
                         pass
-                    os.kill(os.getpid(), signal.SIGINT)  # still inside the outer write
+                    to_me(signal.SIGINT)  # still inside the outer write
                     time.sleep(5)
-            os.kill(os.getpid(), signal.SIGTERM)  # ignored: nothing happens
+            to_me(signal.SIGTERM)  # ignored: nothing happens
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGTERM, old)
@@ -142,7 +147,7 @@ def test_a_signal_while_blocked_is_delivered_on_leaving_the_block():
         with pytest.raises(Terminated):
             with signals.writing():
                 with blocked():
-                    os.kill(os.getpid(), signal.SIGTERM)
+                    to_me(signal.SIGTERM)
                     order.append("still running inside the block")
                 order.append("never: delivered when leaving it")
     assert order == ["still running inside the block"]
