@@ -21,9 +21,11 @@ def touch(path, text=""):
 
 @pytest.fixture()
 def scans(tmp_path):
-    """scans/{a.ply, B.OBJ, notes.md, .hidden.ply, .git/x.ply, sub/c.off, sub/deep/d.ply}"""
+    """scans/{a.ply, B.OBJ, notes.md, .hidden.ply, .git/x.ply, sub/c.off, sub/deep/d.ply, sub/p.xyz,
+    sub/metrics.csv}"""
     root = tmp_path / "scans"
-    for rel in ("a.ply", "B.OBJ", "notes.md", ".hidden.ply", ".git/x.ply", "sub/c.off", "sub/deep/d.ply"):
+    for rel in ("a.ply", "B.OBJ", "notes.md", ".hidden.ply", ".git/x.ply", "sub/c.off", "sub/deep/d.ply",
+                "sub/p.xyz", "sub/metrics.csv"):
         touch(root / rel)
     return root
 
@@ -77,10 +79,11 @@ def test_matches_by_extension_without_glob_and_by_name_at_any_depth():
 
 
 # -------------------------------------------------------------------------------------- walks
-def test_walk_takes_supported_files_sorted_and_skips_hidden_ones(scans):
-    assert walk(str(scans)) == ["B.OBJ", "a.ply", "sub/c.off", "sub/deep/d.ply"]
+def test_walk_takes_shape_files_sorted_and_skips_hidden_ones(scans):
+    # .txt / .csv are point lists only when named or matched by --glob: folders hold tables by those names
+    assert walk(str(scans)) == ["B.OBJ", "a.ply", "sub/c.off", "sub/deep/d.ply", "sub/p.xyz"]
     assert walk(str(scans), ("*.ply",)) == ["a.ply", "sub/deep/d.ply"]
-    assert walk(str(scans), ("*.md",)) == ["notes.md"]  # --glob may take any extension
+    assert walk(str(scans), ("*.md", "*.csv")) == ["notes.md", "sub/metrics.csv"]  # --glob takes any name
     assert supported_files(str(scans)) == [os.path.join(str(scans), *r.split("/")) for r in walk(str(scans))]
 
 
@@ -123,11 +126,11 @@ def test_one_file_to_a_file_a_directory_or_a_new_directory(scans, tmp_path):
 def test_several_sources_and_folders_are_mirrored_in_source_order(scans, tmp_path):
     p = plan([str(scans / "sub" / "c.off"), str(scans), str(tmp_path / "gone.ply")], str(tmp_path / "o"),
              BatchOptions())
-    assert outputs(p, tmp_path) == ["o/c.off", "o/B.OBJ", "o/a.ply", "o/sub/c.off", "o/sub/deep/d.ply"]
-    assert [t.index for t in p.tasks] == [0, 1, 2, 3, 4]
+    assert outputs(p, tmp_path) == ["o/c.off", "o/B.OBJ", "o/a.ply", "o/sub/c.off", "o/sub/deep/d.ply", "o/sub/p.xyz"]
+    assert [t.index for t in p.tasks] == [0, 1, 2, 3, 4, 5]
     assert p.missing == [str(tmp_path / "gone.ply")] and not p.single
-    p = plan([str(scans)], str(tmp_path / "o"), BatchOptions(glob=("sub/*", "a.*")))
-    assert outputs(p, tmp_path) == ["o/a.ply", "o/sub/c.off"]
+    p = plan([str(scans)], str(tmp_path / "o"), BatchOptions(glob=("sub/*", "a.*")))  # not sub/deep/
+    assert outputs(p, tmp_path) == ["o/a.ply", "o/sub/c.off", "o/sub/metrics.csv", "o/sub/p.xyz"]
 
 
 def test_standard_input_and_output(scans, tmp_path):
