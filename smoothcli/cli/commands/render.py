@@ -12,13 +12,12 @@ import sys
 import click
 
 from smoothcli.cli.options import FORMATS, check_format
-from smoothcli.cli.output import one_line
+from smoothcli.cli.output import ExitCode, one_line
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 # The names of smoothcli.pictures.camera.VIEWS, listed here so that --help needs no numpy (a test
 # keeps them in sync).
 VIEWS = ("iso", "front", "back", "left", "right", "top", "bottom")
-EXIT_FILE, EXIT_USAGE = 1, 2
 
 
 def _parse_size(ctx, param, value):
@@ -94,12 +93,12 @@ def render(meshes, output, labels, reference, color_by, color_max, size, view, a
     from smoothcli.pictures import RENDER_MISSING, has_renderer, write_png
     from smoothcli.pictures import render as draw
 
-    def fail(line, code=EXIT_FILE):
+    def fail(line, code=ExitCode.FAILED):
         click.echo(line, err=True)
         sys.exit(code)
 
     if not has_renderer():
-        fail(f"error: {RENDER_MISSING}", EXIT_USAGE)
+        fail(f"error: {RENDER_MISSING}", ExitCode.USAGE)
     if labels and len(labels) != len(meshes):
         raise click.UsageError(f"{len(labels)} --label for {len(meshes)} meshes: give one per MESH, in order")
     if color_by is not None and reference is None:
@@ -119,7 +118,7 @@ def render(meshes, output, labels, reference, color_by, color_max, size, view, a
     except OSError as e:
         fail(f"{e.filename or '?'}: {e.strerror or one_line(e)}")
     except ImportError as e:  # the extra is there but broken (e.g. a VTK wheel without its libraries)
-        fail(f"error: {one_line(e)}; {RENDER_MISSING}", EXIT_USAGE)
+        fail(f"error: {one_line(e)}; {RENDER_MISSING}", ExitCode.USAGE)
     except Exception as e:  # a bug or an unforeseen input: one line, never a traceback
         if debug:
             import traceback
