@@ -29,7 +29,7 @@ def _times(fn, reps):
 
 
 def _with_backend(mode, fn):
-    from smoothcli.kernels import ENV_BACKEND
+    from smoothcli.backend import ENV_BACKEND
 
     old = os.environ.get(ENV_BACKEND)
     os.environ[ENV_BACKEND] = mode
@@ -45,11 +45,11 @@ def _with_backend(mode, fn):
 def pass_figures(V, F, rounds=5, reps=3):
     """Per-pass seconds of plain scipy, smoothcli's back ends, and the streaming floor (medians of
     ``rounds`` interleaved rounds of ``reps`` calls each)."""
-    from smoothcli import kernels
-    from smoothcli.operators import smoothing_operator
+    from smoothcli import backend
+    from smoothcli.operators import UniformOperator, smoothing_operator
 
     W = smoothing_operator(V, F, weights="uniform", boundary="free")
-    U = kernels.UniformOperator(W.indptr, W.indices) if kernels.UniformOperator.from_csr(W) else None
+    U = UniformOperator(W.indptr, W.indices) if UniformOperator.from_csr(W) else None
     x = np.ascontiguousarray(V)
     csr_bytes = W.data.nbytes + W.indices.nbytes + W.indptr.nbytes + 2 * x.nbytes
     uni_bytes = W.indices.nbytes + W.indptr.nbytes + 2 * x.nbytes
@@ -60,32 +60,32 @@ def pass_figures(V, F, rounds=5, reps=3):
     coeffs = [0.5, -0.53] * (PASSES // 2)
 
     def threads(n, fn):
-        kernels.set_threads(n)
+        backend.set_threads(n)
         try:
             return fn()
         finally:
-            kernels.set_threads(None)
+            backend.set_threads(None)
 
     cases = {
         "floor": lambda: np.copyto(dst, src),
         "floor_uniform": lambda: np.copyto(dst_u, src_u),
         "scipy_matvec": lambda: W @ x,
         "scipy_formula": lambda: x + 0.5 * (W @ x - x),
-        "smoothcli_scipy": lambda: _with_backend("scipy", lambda: kernels.apply_passes(W, x, coeffs)),
-        "smoothcli_numba": lambda: _with_backend("numba", lambda: kernels.apply_passes(W, x, coeffs)),
+        "smoothcli_scipy": lambda: _with_backend("scipy", lambda: backend.apply_passes(W, x, coeffs)),
+        "smoothcli_numba": lambda: _with_backend("numba", lambda: backend.apply_passes(W, x, coeffs)),
         "smoothcli_numba_1thread": lambda: _with_backend(
-            "numba", lambda: threads(1, lambda: kernels.apply_passes(W, x, coeffs))
+            "numba", lambda: threads(1, lambda: backend.apply_passes(W, x, coeffs))
         ),
     }
     if U is not None:
         cases["smoothcli_uniform"] = lambda: _with_backend(
-            "numba", lambda: kernels.apply_passes(U, x, coeffs)
+            "numba", lambda: backend.apply_passes(U, x, coeffs)
         )
         # The same bytes with every entry of row i equal to i: no gathers from other rows, so this is
         # what the pass costs when neighbours cost nothing (a lower bound for the real one).
-        own = kernels.UniformOperator(U.indptr, np.repeat(np.arange(len(V), dtype=U.indices.dtype), U.degree))
+        own = UniformOperator(U.indptr, np.repeat(np.arange(len(V), dtype=U.indices.dtype), U.degree))
         cases["smoothcli_uniform_own_rows"] = lambda: _with_backend(
-            "numba", lambda: kernels.apply_passes(own, x, coeffs)
+            "numba", lambda: backend.apply_passes(own, x, coeffs)
         )
     per_call = {k: PASSES if k.startswith("smoothcli") else 1 for k in cases}
     for fn in cases.values():  # warm up: compile/load, first-touch of the buffers
@@ -102,7 +102,7 @@ def pass_figures(V, F, rounds=5, reps=3):
         bytes_csr=int(csr_bytes),
         bytes_uniform=int(uni_bytes),
         bandwidth_GBps=csr_bytes / out["floor"] / 1e9,
-        backend=kernels.backend(len(V), PASSES),
+        backend=backend.choose_backend(len(V), PASSES),
     )
     out["numba_over_floor"] = out["smoothcli_numba"] / out["floor"]
     out["speedup_vs_scipy"] = out["scipy_formula"] / out["smoothcli_numba"]
@@ -117,8 +117,8 @@ def build_figures(V, F, rounds=5):
     import scipy.sparse as sp
     import trimesh
 
-    from smoothcli import kernels
-    from smoothcli.operators import smoothing_operator
+    from smoothcli.backend import backend_info
+    from smoothcli.operators import smoothing_operator, uniform_operator
 
     n = len(V)
     a, b = F.ravel(), np.roll(F, -1, axis=1).ravel()
@@ -128,8 +128,6 @@ def build_figures(V, F, rounds=5):
         A = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(n, n))  # sums duplicates
         return A
 
-    from smoothcli.operators import uniform_operator
-
     cases = {
         # what taubin/laplacian build for uniform weights (neighbour lists), and the float64 CSR paths
         "smoothcli_uniform_operator": lambda: uniform_operator(F, n, boundary="free"),
@@ -137,14 +135,14 @@ def build_figures(V, F, rounds=5):
         "smoothcli_cotangent_operator": lambda: smoothing_operator(
             V, F, weights="cotangent", boundary="free"
         ),
-        "uniform_adjacency_numpy": lambda: kernels.uniform_adjacency(F, n, backend_="scipy"),
+        "uniform_operator_numpy": lambda: uniform_operator(F, n, boundary="free", backend="scipy"),
         "trimesh_laplacian_calculation": lambda: trimesh.smoothing.laplacian_calculation(
             trimesh.Trimesh(V, F, process=False)
         ),
         "scipy_coo_to_csr_summing_duplicates": coo_to_csr,
     }
-    if kernels.backend() == "numba":
-        cases["uniform_adjacency_numba"] = lambda: kernels.uniform_adjacency(F, n, backend_="numba")
+    if backend_info()["available"]:
+        cases["uniform_operator_numba"] = lambda: uniform_operator(F, n, boundary="free", backend="numba")
     for fn in cases.values():
         fn()
     samples = {k: [] for k in cases}
@@ -161,22 +159,22 @@ _COLD = r"""
 import json, os, sys, time
 t0 = time.perf_counter()
 import numpy as np, scipy.sparse as sp
-from smoothcli import kernels
+from smoothcli import backend
 t1 = time.perf_counter()
 n = 50000
 r = np.random.default_rng(0).integers(0, n, (2, 6 * n))
 W = sp.csr_matrix((np.full(6 * n, 1 / 6), (r[0], r[1])), shape=(n, n))
 x = np.ones((n, 3))
-os.environ[kernels.ENV_BACKEND] = "numba"
+os.environ[backend.ENV_BACKEND] = "numba"
 t2 = time.perf_counter()
 import numba
 t3 = time.perf_counter()
-kernels.apply_passes(W, x, [0.5])
+backend.apply_passes(W, x, [0.5])
 t4 = time.perf_counter()
-kernels.apply_passes(W, x, [0.5])
+backend.apply_passes(W, x, [0.5])
 t5 = time.perf_counter()
-print(json.dumps({"import_smoothcli_kernels": t1 - t0, "import_numba": t3 - t2, "first_call": t4 - t3,
-                  "second_call": t5 - t4, "cached": kernels.backend_info()["cached"]}))
+print(json.dumps({"import_smoothcli_backend": t1 - t0, "import_numba": t3 - t2, "first_call": t4 - t3,
+                  "second_call": t5 - t4, "cached": backend.backend_info()["cached"]}))
 """
 
 
@@ -207,7 +205,7 @@ def cold_figures(repeats=3):
         "import_numba": med(cached, "import_numba"),
         "load_cached": med(cached, "first_call"),
         "compile": med(compiled, "first_call"),
-        "import_smoothcli_kernels": med(cached, "import_smoothcli_kernels"),
+        "import_smoothcli_backend": med(cached, "import_smoothcli_backend"),
         "warm_call_50k": med(cached, "second_call"),
         "cache_on_disk": bool(cached[0]["cached"]),
     }

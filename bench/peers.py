@@ -24,10 +24,10 @@ def clock():
 def _smoothcli_operator(V, F, passes):
     """The operator smoothcli's filters build for uniform weights, with the back end its passes use."""
     from smoothcli import operators
-    from smoothcli.kernels import backend
+    from smoothcli.backend import choose_backend
 
     if hasattr(operators, "uniform_operator"):
-        return operators.uniform_operator(F, len(V), boundary="free", backend=backend(len(V), passes))
+        return operators.uniform_operator(F, len(V), boundary="free", backend=choose_backend(len(V), passes))
     return operators.smoothing_operator(V, F, weights="uniform", boundary="free")
 
 
@@ -37,8 +37,8 @@ def _check_same(X, Y, what):
 
 
 def smoothcli_taubin(V, F, p):
+    from smoothcli.backend import apply_passes
     from smoothcli.filters import taubin
-    from smoothcli.kernels import apply_passes
 
     coeffs = [p["lambda"], p["mu"]] * p["N"]
     t0 = clock()
@@ -55,7 +55,7 @@ def smoothcli_taubin(V, F, p):
 
 def smoothcli_csr(V, F, p):
     """The float64 CSR path (what the other weightings run on): smoothing_operator + apply_passes."""
-    from smoothcli.kernels import apply_passes
+    from smoothcli.backend import apply_passes
     from smoothcli.operators import smoothing_operator
 
     t0 = clock()
@@ -67,8 +67,8 @@ def smoothcli_csr(V, F, p):
 
 
 def smoothcli_laplacian(V, F, p):
+    from smoothcli.backend import apply_passes
     from smoothcli.filters import laplacian
-    from smoothcli.kernels import apply_passes
 
     coeffs = [p["lambda"]] * p["N"]
     t0 = clock()
@@ -193,7 +193,7 @@ LABELS = {
 }
 NOTES = {
     "smoothcli": "total = smoothcli.taubin(); build = operators.uniform_operator (int32 neighbour lists), "
-    "iterate = kernels.apply_passes",
+    "iterate = backend.apply_passes",
     "smoothcli-csr": "operators.smoothing_operator (float64 CSR, the path of the other weightings) + apply_passes",
     "trimesh": "iterations=2N, nu=-mu; build = Trimesh + laplacian_calculation",
     "open3d": "inverse-distance weights recomputed every pass (Open3D's convention), not uniform",

@@ -76,7 +76,7 @@ def compare(mesh, methods, repeats, log):
     log(f"{label}: {len(V)} vertices, {len(F)} faces; methods {', '.join(methods)}")
     times = {m: [] for m in methods}
     outputs = {}
-    from smoothcli.kernels import warm_up
+    from smoothcli.backend import warm_up
 
     warm_up()  # numba loaded, as the peers' libraries are: in-process figures are warm (see process.py for cold)
     for m in methods:  # warm-up (imports, caches, first touch); not timed

@@ -1,4 +1,6 @@
-"""Shared test shapes, generated (never read from ../shared, which a fresh clone lacks)."""
+"""Shared test shapes, generated (never read from ../shared, which a fresh clone lacks), and the
+``engine`` fixture that runs a test on every back end."""
+import importlib.util
 import os
 
 import numpy as np
@@ -60,3 +62,23 @@ def grid(n=8, quads=False):
 STAR_V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]])
 STAR_F = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]])
 CUBE_V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1.0]])
+
+
+HAS_NUMBA = importlib.util.find_spec("numba") is not None
+NEEDS_NUMBA = pytest.mark.skipif(not HAS_NUMBA, reason="the compiled back end needs the `fast` extra (numba)")
+
+
+@pytest.fixture(params=["scipy", pytest.param("numba-serial", marks=NEEDS_NUMBA),
+                        pytest.param("numba-parallel", marks=NEEDS_NUMBA)])
+def engine(request, monkeypatch):
+    """Each back end in turn, whatever the size: 'scipy' (scipy/numpy), 'numba' on one thread, and
+    'numba' in three row blocks (one per thread, even on fewer cores). Returns 'scipy' or 'numba'."""
+    from smoothcli.backend import policy
+
+    name = request.param.split("-")[0]
+    monkeypatch.setenv(policy.ENV_BACKEND, name)
+    parallel = request.param == "numba-parallel"
+    monkeypatch.setattr(policy, "MIN_ROWS_PARALLEL", 0 if parallel else 10**12)
+    if parallel:
+        monkeypatch.setattr(policy, "get_threads", lambda: 3)
+    return name

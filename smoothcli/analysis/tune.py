@@ -309,7 +309,7 @@ class _Problem:
 
         Without a volume bound the volume change is only needed at the best N, so it is measured
         there (on a copy of that iterate) rather than at every iteration."""
-        from smoothcli.kernels import apply_passes
+        from smoothcli.backend import apply_passes
 
         W = self.operator()
         coeffs = [p["lambda"]] if "mu" not in p else [p["lambda"], p["mu"]]

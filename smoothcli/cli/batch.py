@@ -396,7 +396,7 @@ _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 def set_threads(n: int) -> None:
     """Threads of the compiled kernel (silently nothing when it is absent)."""
     try:
-        from smoothcli import kernels
+        from smoothcli import backend as kernels
     except ImportError:
         return
     try:
@@ -901,7 +901,7 @@ def _preload(opts):
     import smoothcli.io  # noqa: F401
 
     try:
-        import smoothcli.kernels  # noqa: F401
+        import smoothcli.backend  # noqa: F401
     except ImportError:
         pass
 

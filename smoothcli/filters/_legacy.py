@@ -152,7 +152,7 @@ def _require_connectivity(cells):
 def _operator(V, c, weights, boundary, pinned, sigma, passes):
     """The operator the passes run on: neighbour lists for uniform weights (fewer bytes a pass), else
     the CSR matrix; built with the back end the passes will use."""
-    from smoothcli.kernels import backend
+    from smoothcli.backend import choose_backend as backend
 
     use = backend(len(V), passes, V.shape[1], build=True)
     if weights == "uniform":
@@ -161,7 +161,7 @@ def _operator(V, c, weights, boundary, pinned, sigma, passes):
 
 
 def _run_passes(W, V, coefficients, passes_per_iteration, callback):
-    from smoothcli.kernels import apply_passes
+    from smoothcli.backend import apply_passes
 
     if callback is None:
         return apply_passes(W, V, coefficients)
@@ -378,11 +378,11 @@ def cotangent(V, cells, iterations=10, lambda_=0.5, implicit=False, time_step=1.
     if not c.has_faces:
         warnings.warn("cotangent weights need faces; this curve is smoothed with the 1D length-weighted "
                       "Laplacian", SmoothcliWarning, stacklevel=2)
-    from smoothcli.kernels import backend
+    from smoothcli.backend import choose_backend as backend
 
     use = backend(len(V), iterations if not implicit else 1, V.shape[1], build=True)
     A, stay, curve_rows = operator_parts(V, c, "cotangent", boundary, pinned, backend=use)
-    from smoothcli.operators import _normalise
+    from smoothcli.operators import normalise as _normalise
 
     W = _normalise(A, stay)
     if not implicit:

@@ -5,7 +5,7 @@ from conftest import CUBE_V, STAR_F, STAR_V, grid, icosphere, noisy, torus
 
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.cells import as_cells
-from smoothcli.operators import cotangent_matrix, edge_pattern, mass_matrix, smoothing_operator
+from smoothcli.operators import cotangent_matrix, edge_pattern, mass_matrix, normalise, smoothing_operator
 
 CUBE_TRI = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
                      [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
@@ -51,12 +51,37 @@ def test_mass_matrix_sums_to_area():
     assert mass_matrix(V, F).diagonal().sum() == pytest.approx(surface_area(V, F), rel=1e-14)
 
 
-def test_edge_pattern_matches_scipy_adjacency():
+def test_edge_pattern_matches_scipy_adjacency(engine):
     V, F = torus(12, 8)
     indptr, indices, count = edge_pattern(as_cells(F, len(V)))
     ref = as_cells(F, len(V)).adjacency()
     assert np.array_equal(indptr, ref.indptr) and np.array_equal(indices, ref.indices)
     assert np.all(count == 2)
+
+
+def test_edge_pattern_takes_every_form_of_cells(engine):
+    # an array, a ragged list (a quad, a triangle and a segment) and Cells give one pattern
+    ragged = [[0, 1, 2, 3], [2, 4, 3], [4, 5]]
+    c = as_cells(ragged, 7)
+    got = edge_pattern(ragged, 7)
+    for a, b in zip(got, edge_pattern(c), strict=True):
+        np.testing.assert_array_equal(a, b)
+    indptr, indices, count = got
+    row = lambda i: indices[indptr[i]:indptr[i + 1]].tolist()  # noqa: E731
+    assert row(2) == [1, 3, 4] and row(4) == [2, 3, 5] and row(6) == []  # 6: isolated
+    assert count[indptr[4]:indptr[5]].tolist() == [1, 1, 0]  # 4-5 is only a curve segment
+    with pytest.raises(ValueError, match="n_vertices"):
+        edge_pattern(ragged)
+    with pytest.raises(ParameterError, match="out of range"):
+        edge_pattern(np.array([[0, 1, 9]]), 4)
+
+
+def test_normalise_makes_rows_stochastic_with_identity_rows():
+    A = sp.csr_matrix(np.array([[0, 2.0, 6.0], [1.0, 0, 0], [0, 0, 0]]))
+    A0 = A.copy()
+    W = normalise(A, np.array([False, True, False]))
+    np.testing.assert_array_equal(W.toarray(), [[0, 0.25, 0.75], [0, 1, 0], [0, 0, 1]])
+    assert abs(A - A0).max() == 0 and W.indices.dtype == np.int32
 
 
 @pytest.mark.parametrize("weights", ["uniform", "distance", "gaussian", "cotangent"])
@@ -161,14 +186,10 @@ def test_uniform_neighbour_lists_equal_the_csr_operator(boundary):
         np.testing.assert_array_equal(lists, csr)
 
 
-@pytest.mark.parametrize("blocks", ["serial", "parallel"])
 @pytest.mark.parametrize("case", ["sphere", "degenerate", "quads_2d", "damaged", "with_segments"])
-def test_cotangent_weights_compiled_equal_numpy(case, blocks, monkeypatch):
-    pytest.importorskip("numba")
-    from smoothcli import kernels
-
-    # the compiled build works row by row from each row's outgoing sides, in one or several row blocks
-    monkeypatch.setattr(kernels, "_MIN_ROWS_PARALLEL", 0 if blocks == "parallel" else 10**12)
+def test_cotangent_weights_compiled_equal_numpy(case, engine):
+    # the compiled build works row by row from each row's outgoing sides, in one or several row blocks;
+    # on the scipy engine both builds are numpy and must agree exactly
     if case == "sphere":
         V, F = icosphere(2)
         V = noisy(V, F)
@@ -187,7 +208,7 @@ def test_cotangent_weights_compiled_equal_numpy(case, blocks, monkeypatch):
         V, F = grid(6, quads=True)
         V = V[:, :2] + np.random.default_rng(0).normal(0, 0.02, (36, 2))
     for boundary in ["curve", "free"]:
-        a = smoothing_operator(V, F, "cotangent", boundary, backend="numba")
+        a = smoothing_operator(V, F, "cotangent", boundary, backend=engine)
         b = smoothing_operator(V, F, "cotangent", boundary, backend="scipy")
         assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
-        np.testing.assert_allclose(a.data, b.data, rtol=1e-13, atol=0)
+        np.testing.assert_allclose(a.data, b.data, rtol=1e-13 if engine == "numba" else 0, atol=0)

@@ -1,17 +1,19 @@
-"""numba kernels behind :mod:`smoothcli.kernels` (imported only by it, and only when worth it).
+"""numba kernels behind :mod:`smoothcli.backend` (imported only by it, and only when worth it).
 
-Each pass kernel comes in a serial form over a row range (``*_rows``) and a parallel form that
-splits the rows into one block per thread. The serial form also serves single-thread use and
-forked worker processes, where GNU OpenMP must not be entered again.
+Every kernel works on a range of rows (``start``/``stop`` or ``lo``/``hi``) and releases the GIL
+(``nogil``): :mod:`smoothcli.backend.policy` runs one row block per thread with Python threads, so
+numba's own threading layer (OpenMP, TBB) is never started. A process that uses smoothcli keeps its
+environment, its numba thread count and its fork safety (no OpenMP runtime to abort a forked child).
 
 A row has about six entries, so what bounds it is the chain of floating-point additions, not memory:
 two partial sums per row (even and odd entries) halve that chain. The result then differs from
 scipy's sequential sum only in the last bits. fastmath stays off (no reassociation beyond that,
 no fused multiply-add), so results do not depend on the CPU or on the thread count.
+
+Optional arrays are passed empty when not asked for (numba compiles one version per signature).
 """
 import numba
 import numpy as np
-from numba import prange
 
 
 def _jit(**options):
@@ -151,20 +153,6 @@ def uniform_rows(indptr, indices, x, c, out, start, stop):
                 out[i, q] = x[i, q] + c * (w * (s + t) - x[i, q])
 
 
-@_jit(parallel=True)
-def csr_pass(indptr, indices, data, x, c, out, blocks):
-    """csr_rows over all rows, in ``blocks`` row blocks run in parallel (one per thread)."""
-    n = x.shape[0]
-    for t in prange(blocks):
-        csr_rows(indptr, indices, data, x, c, out, t * n // blocks, (t + 1) * n // blocks)
-
-
-@_jit(parallel=True)
-def uniform_pass(indptr, indices, x, c, out, blocks):
-    """uniform_rows over all rows, in ``blocks`` row blocks run in parallel."""
-    n = x.shape[0]
-    for t in prange(blocks):
-        uniform_rows(indptr, indices, x, c, out, t * n // blocks, (t + 1) * n // blocks)
 
 
 @_jit()
@@ -202,18 +190,67 @@ def far_fraction(indptr, indices, window):
     return far / max(indices.shape[0], 1)
 
 
-@_jit(parallel=True)
-def relabel(indptr, indices, order, rank, new_indptr, new_indices, blocks):
-    """Rows of a pattern in the order ``order`` (new row p = old row order[p]), columns renamed by
-    ``rank`` (rank[old] = new), each row's entries kept in their order (so sums come out the same)."""
-    n = order.shape[0]
-    for t in prange(blocks):
-        for p in range(t * n // blocks, (t + 1) * n // blocks):
-            v = order[p]
-            w = new_indptr[p]
-            for e in range(indptr[v], indptr[v + 1]):
-                new_indices[w] = rank[indices[e]]
-                w += 1
+@_jit()
+def relabel_rows(indptr, indices, order, rank, new_indptr, new_indices, lo, hi):
+    """New rows lo <= p < hi of a pattern in the order ``order`` (new row p = old row order[p]),
+    columns renamed by ``rank`` (rank[old] = new), each row's entries kept in their order (so sums
+    come out the same)."""
+    for p in range(lo, hi):
+        v = order[p]
+        w = new_indptr[p]
+        for e in range(indptr[v], indptr[v + 1]):
+            new_indices[w] = rank[indices[e]]
+            w += 1
+
+
+@_jit()
+def combine_rows(indptr, indices, data, x, a, coef, t0, t1, t2, out, acc, w, start, stop):
+    """For rows start <= i < stop: out[i] = a (W x)[i] + coef[0] t0[i] + coef[1] t1[i] + coef[2] t2[i]
+    (only the first len(coef) terms), then acc[i] += w out[i] unless acc is empty.
+
+    W is the CSR (indptr, indices, data), or the uniform operator of (indptr, indices) when data is
+    empty (1 / deg on each entry; an empty row is a zero row, as in CSR, so a CSR without entries
+    gives the same). (W x)[i] sums even and odd entries apart, as the passes do; the terms are added
+    left to right after it. A row reads t_k and acc only at i, so out may be one of the terms."""
+    d = x.shape[1]
+    uniform = data.shape[0] == 0
+    m = coef.shape[0]
+    c0 = coef[0] if m > 0 else 0.0
+    c1 = coef[1] if m > 1 else 0.0
+    c2 = coef[2] if m > 2 else 0.0
+    accumulate = acc.shape[0] > 0
+    for i in range(start, stop):
+        lo, hi = indptr[i], indptr[i + 1]
+        scale = (1.0 / (hi - lo) if hi > lo else 0.0) if uniform else 1.0
+        for q in range(d):
+            s = t = 0.0
+            k = lo
+            if uniform:
+                while k + 1 < hi:
+                    s += x[np.uintp(indices[k]), q]
+                    t += x[np.uintp(indices[k + 1]), q]
+                    k += 2
+                if k < hi:
+                    s += x[np.uintp(indices[k]), q]
+                r = scale * (s + t)
+            else:
+                while k + 1 < hi:
+                    s += data[k] * x[np.uintp(indices[k]), q]
+                    t += data[k + 1] * x[np.uintp(indices[k + 1]), q]
+                    k += 2
+                if k < hi:
+                    s += data[k] * x[np.uintp(indices[k]), q]
+                r = s + t
+            v = a * r
+            if m > 0:
+                v = v + c0 * t0[i, q]
+            if m > 1:
+                v = v + c1 * t1[i, q]
+            if m > 2:
+                v = v + c2 * t2[i, q]
+            out[i, q] = v
+            if accumulate:
+                acc[i, q] += w * v
 
 
 # Edge pattern (the CSR structure of a mesh's edges), so that face groups of several arities and
@@ -221,10 +258,10 @@ def relabel(indptr, indices, order, rank, new_indptr, new_indices, blocks):
 # ends (O_i), row j lists i among its incoming ends (I_j). Both sorted, O_i and I_i merge into row i's
 # distinct columns with their multiplicities (the faces on each edge); on a closed, consistently
 # oriented manifold they are the same list, so the merge only confirms it. The steps:
-#   count   the O and I entries of every row (cells in parallel blocks, each with its own counts);
+#   count   the O and I entries of every row (cells in blocks, one per thread, each with its own counts);
 #   scatter each O_i (again per cell block, each block into its own part of the row);
 #   transpose O into I: source rows in ascending order append to their columns' I lists, so every
-#           I_i comes out sorted without a sort (source-row blocks in parallel, same trick);
+#           I_i comes out sorted without a sort (source-row blocks, one per thread, same trick);
 #   check   whether O_i is I_i (a ring: the common case, then I_i is the row), else sort O_i (about
 #           six entries); either way count the row's distinct columns;
 #   merge   into the final CSR, once the counts have given every row its place.
@@ -522,43 +559,9 @@ def pattern_offsets(by_block, start, n_out, fill_out, fill_in):
         start[i + 1] = a
 
 
-@_jit(parallel=True)
-def pattern_count(cells, bounds, counts):
-    """pattern_count_rows with the cells in counts.shape[0] blocks, block t counting into counts[t]."""
-    blocks, m = counts.shape[0], cells.shape[0]
-    bad = np.zeros(blocks, np.int64)
-    for t in prange(blocks):
-        bad[t] = pattern_count_rows(cells, bounds, counts[t], t * m // blocks, (t + 1) * m // blocks)
-    return bad.sum()
 
 
-@_jit(parallel=True)
-def pattern_scatter(cells, weight, fill, nb, wt, V, degenerate_rel, hw):
-    """pattern_scatter_rows with the cells in fill.shape[0] blocks, block t writing from fill[t]."""
-    blocks, m = fill.shape[0], cells.shape[0]
-    for t in prange(blocks):
-        pattern_scatter_rows(cells, weight, fill[t], nb, wt, V, degenerate_rel, hw,
-                             t * m // blocks, (t + 1) * m // blocks)
 
-
-@_jit(parallel=True)
-def pattern_transpose(start, n_out, nb, wt, hw, bounds, fill):
-    """pattern_transpose_rows with source rows in blocks bounds[t] <= j < bounds[t + 1], block t
-    appending from fill[t] (after the entries of the blocks before it, so the lists stay ascending)."""
-    for t in prange(fill.shape[0]):
-        pattern_transpose_rows(start, n_out, nb, wt, hw, fill[t], bounds[t], bounds[t + 1])
-
-
-@_jit(parallel=True)
-def pattern_sort(start, n_out, nb, wt, hw, uniq, ring, bounds):
-    for t in prange(bounds.shape[0] - 1):
-        pattern_sort_rows(start, n_out, nb, wt, hw, uniq, ring, bounds[t], bounds[t + 1])
-
-
-@_jit(parallel=True)
-def pattern_merge(start, n_out, nb, wt, hw, ring, indptr, cols, counts, sums, bounds):
-    for t in prange(bounds.shape[0] - 1):
-        pattern_merge_rows(start, n_out, nb, wt, hw, ring, indptr, cols, counts, sums, bounds[t], bounds[t + 1])
 
 
 @_jit()
@@ -595,13 +598,7 @@ def normalise_rows(indptr, data, stay, out, lo, hi):
             out[k] = data[k] * scale
 
 
-@_jit(parallel=True)
-def normalise(indptr, data, stay, out, blocks):
-    n = indptr.shape[0] - 1
-    for t in prange(blocks):
-        normalise_rows(indptr, data, stay, out, t * n // blocks, (t + 1) * n // blocks)
-
 
 def cached():
     """Whether the pass kernel's machine code is cached on disk (False: compiled in each process)."""
-    return csr_pass._cache.__class__.__name__ != "NullCache"
+    return csr_rows._cache.__class__.__name__ != "NullCache"
