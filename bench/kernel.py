@@ -155,6 +155,53 @@ def build_figures(V, F, rounds=5):
     return out
 
 
+PATH_NS = (5, 10, 20, 50)  # Taubin iterations of the path figures (issue 17)
+
+
+def path_figures(V, F, ns=PATH_NS, rounds=3):
+    """Why the pass engine takes the path it takes: for Taubin with N iterations (uniform weights, free
+    boundary: what ``smoothcli.taubin`` builds and runs) at each N, the path the size rule picks in a
+    process that has not called ``warm_up()``, and the time of every path it could take, build
+    included (best of ``rounds``, kernels loaded: a fresh process adds numba's one-off cost, see
+    :func:`cold_figures`, to the compiled paths)."""
+    from smoothcli.backend import passes, policy
+    from smoothcli.backend.arrays import kernel_array
+    from smoothcli.operators import uniform_operator
+
+    n, d = V.shape
+    X = kernel_array(V, np.float64)
+    W = uniform_operator(F, n, boundary="free")
+    candidates = [passes.Path("numpy")] if passes._NumpyUniform.suits(W) else []
+    candidates.append(passes.Path("scipy"))
+    if policy.kernels() is not None:
+        threads = policy.get_threads()
+        candidates += [passes.Path("numba", 1)] + ([passes.Path("numba", threads)] if threads > 1 else [])
+        if passes._worth_reordering(W, 10**9):  # big and scattered: the breadth-first order is an option
+            candidates.append(passes.Path("numba", threads, True))
+
+    def job(path, coeffs):
+        backend = "numba" if path.kind == "numba" else "scipy"
+        op = uniform_operator(F, n, boundary="free", backend=backend)
+        return passes.run_path(op, X, coeffs, path)
+
+    warm = policy._State.warm
+    rows = []
+    for N in ns:
+        coeffs = np.array([0.5, -0.53] * N)
+        policy._State.warm = False  # the rule of a process without warm_up()
+        try:
+            chosen = passes.choose_path(W, d, len(coeffs))
+        finally:
+            policy._State.warm = warm
+        times = {}
+        for path in candidates:
+            job(path, coeffs)  # first touch, kernels compiled or loaded
+            gc.collect()
+            times[str(path)] = min(_times(lambda path=path, coeffs=coeffs: job(path, coeffs), rounds))
+        rows.append({"n": n, "N": N, "chosen": str(chosen), "times": times})
+    return rows
+
+
 _COLD = r"""
 import json, os, sys, time
 t0 = time.perf_counter()

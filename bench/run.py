@@ -181,6 +181,17 @@ def summary_lines(result):
             if "smoothcli_uniform_own_rows" in k:
                 line += f" (rows reading only their own vertex: {fmt_t(k['smoothcli_uniform_own_rows'])})"
         out.append(line)
+    by_mesh = {}
+    for r in result.get("paths", []):
+        by_mesh.setdefault(r["mesh"], []).append(r)
+    for mesh, rs in by_mesh.items():  # issue 17: the path taken, and the time of each one it could take
+        chosen = [r["times"][r["chosen"]] for r in rs if r["chosen"] in r["times"]]
+        grows = all(b >= a for a, b in zip(chosen, chosen[1:], strict=False))
+        out.append(f"paths, {mesh} (Taubin N iterations, build included; chosen without warm_up; "
+                   f"{'time grows with N' if grows else 'TIME FALLS WITH N'}): " + "; ".join(
+                       f"N={r['N']}: {r['chosen']} " + ", ".join(
+                           f"{'*' if p == r['chosen'] else ''}{p} {fmt_t(t)}" for p, t in r["times"].items())
+                       for r in rs))
     b = result.get("build")
     if b:
         parts = [
@@ -304,6 +315,7 @@ def main(argv=None):
         "load_before": round(os.getloadavg()[0], 2),
         "peers": [],
         "kernel": [],
+        "paths": [],
         "process": {},
     }
     for name in names:
@@ -312,6 +324,10 @@ def main(argv=None):
         k = kernel_figures.pass_figures(V, F, rounds=1 if args.smoke else repeats)
         k["mesh"] = rows[0]["mesh"]
         result["kernel"].append(k)
+        log("paths")
+        for r in kernel_figures.path_figures(V, F, ns=(2,) if args.smoke else kernel_figures.PATH_NS,
+                                             rounds=1 if args.smoke else repeats):
+            result["paths"].append({"mesh": rows[0]["mesh"], **r})
         if name == "ico8" or (args.smoke and name == names[-1]):
             log("operator builds")
             result["build"] = kernel_figures.build_figures(V, F, rounds=1 if args.smoke else repeats)

@@ -68,17 +68,28 @@ HAS_NUMBA = importlib.util.find_spec("numba") is not None
 NEEDS_NUMBA = pytest.mark.skipif(not HAS_NUMBA, reason="the compiled back end needs the `fast` extra (numba)")
 
 
+def _use_engine(monkeypatch, param):
+    from smoothcli.backend import policy
+
+    name = param.split("-")[0]
+    monkeypatch.setenv(policy.ENV_BACKEND, name)
+    parallel = param == "numba-parallel"
+    monkeypatch.setattr(policy, "MIN_ROWS_PARALLEL", 0 if parallel else 10**12)
+    if parallel:
+        monkeypatch.setattr(policy, "get_threads", lambda: 3)
+    return name
+
+
 @pytest.fixture(params=["scipy", pytest.param("numba-serial", marks=NEEDS_NUMBA),
                         pytest.param("numba-parallel", marks=NEEDS_NUMBA)])
 def engine(request, monkeypatch):
     """Each back end in turn, whatever the size: 'scipy' (scipy/numpy), 'numba' on one thread, and
     'numba' in three row blocks (one per thread, even on fewer cores). Returns 'scipy' or 'numba'."""
-    from smoothcli.backend import policy
+    return _use_engine(monkeypatch, request.param)
 
-    name = request.param.split("-")[0]
-    monkeypatch.setenv(policy.ENV_BACKEND, name)
-    parallel = request.param == "numba-parallel"
-    monkeypatch.setattr(policy, "MIN_ROWS_PARALLEL", 0 if parallel else 10**12)
-    if parallel:
-        monkeypatch.setattr(policy, "get_threads", lambda: 3)
-    return name
+
+@pytest.fixture(params=[pytest.param("numba-serial", marks=NEEDS_NUMBA),
+                        pytest.param("numba-parallel", marks=NEEDS_NUMBA)])
+def compiled(request, monkeypatch):
+    """The compiled back end only, on one thread and in three row blocks (skipped without numba)."""
+    return _use_engine(monkeypatch, request.param)

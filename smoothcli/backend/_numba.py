@@ -219,6 +219,9 @@ def combine_rows(indptr, indices, data, x, a, coef, t0, t1, t2, out, acc, w, sta
     c1 = coef[1] if m > 1 else 0.0
     c2 = coef[2] if m > 2 else 0.0
     accumulate = acc.shape[0] > 0
+    if d == 3:  # the common case, all columns in one sweep of the row (as the passes do)
+        _combine_rows3(indptr, indices, data, x, a, m, c0, c1, c2, t0, t1, t2, out, acc, w, start, stop)
+        return
     for i in range(start, stop):
         lo, hi = indptr[i], indptr[i + 1]
         scale = (1.0 / (hi - lo) if hi > lo else 0.0) if uniform else 1.0
@@ -251,6 +254,63 @@ def combine_rows(indptr, indices, data, x, a, coef, t0, t1, t2, out, acc, w, sta
             out[i, q] = v
             if accumulate:
                 acc[i, q] += w * v
+
+
+@_jit(inline="always")
+def _combine_rows3(indptr, indices, data, x, a, m, c0, c1, c2, t0, t1, t2, out, acc, w, start, stop):
+    """combine_rows for d = 3: the same operations in the same order, the three columns at once."""
+    uniform = data.shape[0] == 0
+    accumulate = acc.shape[0] > 0
+    for i in range(start, stop):
+        lo, hi = indptr[i], indptr[i + 1]
+        s0 = s1 = s2 = r0 = r1 = r2 = 0.0
+        k = lo
+        if uniform:
+            while k + 1 < hi:
+                j, jj = np.uintp(indices[k]), np.uintp(indices[k + 1])
+                s0 += x[j, 0]
+                s1 += x[j, 1]
+                s2 += x[j, 2]
+                r0 += x[jj, 0]
+                r1 += x[jj, 1]
+                r2 += x[jj, 2]
+                k += 2
+            if k < hi:
+                j = np.uintp(indices[k])
+                s0 += x[j, 0]
+                s1 += x[j, 1]
+                s2 += x[j, 2]
+            scale = 1.0 / (hi - lo) if hi > lo else 0.0
+            v0, v1, v2 = scale * (s0 + r0), scale * (s1 + r1), scale * (s2 + r2)
+        else:
+            while k + 1 < hi:
+                j, wj = np.uintp(indices[k]), data[k]
+                jj, wjj = np.uintp(indices[k + 1]), data[k + 1]
+                s0 += wj * x[j, 0]
+                s1 += wj * x[j, 1]
+                s2 += wj * x[j, 2]
+                r0 += wjj * x[jj, 0]
+                r1 += wjj * x[jj, 1]
+                r2 += wjj * x[jj, 2]
+                k += 2
+            if k < hi:
+                j, wj = np.uintp(indices[k]), data[k]
+                s0 += wj * x[j, 0]
+                s1 += wj * x[j, 1]
+                s2 += wj * x[j, 2]
+            v0, v1, v2 = s0 + r0, s1 + r1, s2 + r2
+        v0, v1, v2 = a * v0, a * v1, a * v2
+        if m > 0:
+            v0, v1, v2 = v0 + c0 * t0[i, 0], v1 + c0 * t0[i, 1], v2 + c0 * t0[i, 2]
+        if m > 1:
+            v0, v1, v2 = v0 + c1 * t1[i, 0], v1 + c1 * t1[i, 1], v2 + c1 * t1[i, 2]
+        if m > 2:
+            v0, v1, v2 = v0 + c2 * t2[i, 0], v1 + c2 * t2[i, 1], v2 + c2 * t2[i, 2]
+        out[i, 0], out[i, 1], out[i, 2] = v0, v1, v2
+        if accumulate:
+            acc[i, 0] += w * v0
+            acc[i, 1] += w * v1
+            acc[i, 2] += w * v2
 
 
 # Edge pattern (the CSR structure of a mesh's edges), so that face groups of several arities and

@@ -22,7 +22,7 @@ fewer bytes a pass.
 """
 from __future__ import annotations
 
-import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,14 +31,12 @@ from smoothcli.backend.arrays import as_csr, index_arrays, is_uniform, kernel_ar
 from smoothcli.backend.build import SCIPY_ROWS
 from smoothcli.errors import ParameterError
 
-__all__ = ["apply_passes", "combine", "matvec"]
+__all__ = ["apply_passes", "combine", "matvec", "Path", "choose_path"]
 
-_PROBE = 32  # passes between two comparisons of the parallel and the one-thread kernel
-_SERIAL_MARGIN = 0.8  # one thread takes over when its pass took under this fraction of a parallel one
 # Passes over a neighbour-list operator run in breadth-first vertex order from this many passes and
 # rows on: renumbering costs about five passes, and saves a fifth of each on a mesh stored in a
-# scattered order.
-_REORDER_PASSES = 40
+# scattered order, so from here on the renumbered run is never slower than the plain one.
+_REORDER_PASSES = 25
 _REORDER_ROWS = 100_000
 # ... and only when at least this fraction of the entries reaches more than this many rows away (about
 # 0.8 MB of positions, the cache a core has): 50% on a subdivided icosphere, under 2% on scans.
@@ -118,37 +116,82 @@ def apply_passes(W, x, coefficients, callback=None, every=1, backend=None):
     X = _as_rows(x)
     n, d = X.shape
     _check_shape(W, n)
-    if len(coeffs) == 0:
-        out = X.copy()
-    else:
-        use_numba = (backend or policy.choose_backend(n, len(coeffs), d)) == "numba"
-        reordered = _bfs_reordered(W, X, len(coeffs)) if use_numba else None
-        if reordered is None:
-            out = _run(W, X, coeffs, callback, every, use_numba)
-        else:  # the same passes on a renumbered copy: the same bits, in less time
-            W2, X2, rank = reordered
-            out = np.take(_run(W2, X2, coeffs, callback, every, use_numba), rank, axis=0)
+    out = X.copy() if len(coeffs) == 0 else run_path(W, X, coeffs, choose_path(W, d, len(coeffs), backend),
+                                                       callback, every)
     return out.reshape(x.shape) if x.ndim == 1 else out
 
 
-def _bfs_reordered(W, X, passes):
-    """``(W', X', rank)``: the neighbour-list operator and positions renumbered in breadth-first order (old row i
-    is new row rank[i]), when its rows gather from far apart and enough passes repay the renumbering
-    (about five passes' time), else None.
+@dataclass(frozen=True)
+class Path:
+    """How a run of passes executes: ``kind`` 'numba' (the compiled kernels), 'scipy' (scipy's CSR
+    product) or 'numpy' (numpy alone, small neighbour lists); ``blocks`` row blocks, one per thread
+    (compiled only); ``reorder``: in breadth-first vertex order (compiled neighbour lists only)."""
+
+    kind: str
+    blocks: int = 1
+    reorder: bool = False
+
+    def __str__(self):
+        if self.kind != "numba":
+            return self.kind
+        return f"numba x{self.blocks}" + (" bfs" if self.reorder else "")
+
+
+def choose_path(W, d, passes, backend=None):
+    """The :class:`Path` :func:`apply_passes` takes for ``passes`` passes of ``W`` over ``d`` columns.
+
+    A rule on sizes only (rows, columns, passes, and for the breadth-first order, how far the rows of
+    ``W`` reach), never on timings: the same inputs take the same path on every run.
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> str(choose_path(sp.eye(100, format="csr"), 3, 20))
+    'scipy'
+    """
+    _check_backend(backend)
+    n = W.shape[0]
+    use = backend or policy.choose_backend(n, passes, d)
+    if use == "numba" and policy.kernels() is not None:
+        return Path("numba", policy.blocks(n), _worth_reordering(W, passes))
+    return Path("numpy" if _NumpyUniform.suits(W) else "scipy")
+
+
+def run_path(W, X, coeffs, path, callback=None, every=1):
+    """The passes of :func:`apply_passes` on the :class:`Path` given (``X``: (n, d) kernel array)."""
+    if path.reorder:  # the same passes on a renumbered copy: the same bits, in less time
+        reordered = _bfs_reordered(W, X, path.blocks)
+        if reordered is not None:
+            W2, X2, rank = reordered
+            return np.take(_run(W2, X2, coeffs, callback, every, path), rank, axis=0)
+    return _run(W, X, coeffs, callback, every, path)
+
+
+def _worth_reordering(W, passes):
+    """Whether a compiled run of ``passes`` passes over ``W`` renumbers it breadth-first first: a
+    neighbour-list operator, big, for enough passes, whose rows gather from far apart."""
+    if not is_uniform(W) or passes < _REORDER_PASSES or W.shape[0] < _REORDER_ROWS:
+        return False
+    try:
+        return policy.kernels().far_fraction(W.indptr, W.indices, _REORDER_WINDOW) >= _REORDER_FAR
+    except Exception as exc:  # a compile or runtime failure: the original order is as good, only slower
+        policy.disable(exc)
+        return False
+
+
+def _bfs_reordered(W, X, blocks):
+    """``(W', X', rank)``: the neighbour-list operator and positions renumbered in breadth-first order
+    (old row i is new row rank[i]), or None if the compiled kernels fail.
 
     A pass gathers every row's neighbours; in a file's own vertex order they can lie anywhere in
     memory (a subdivided sphere's new vertices come after all the old ones), in breadth-first order
     they lie close. Each row keeps its entries in their order, so every sum adds the same numbers in
     the same order: the result is bit for bit the one in the original order."""
     n = X.shape[0]
-    if not is_uniform(W) or passes < _REORDER_PASSES or n < _REORDER_ROWS:
-        return None
     k = policy.kernels()
     if k is None:
         return None
     try:
-        if k.far_fraction(W.indptr, W.indices, _REORDER_WINDOW) < _REORDER_FAR:
-            return None  # already in a compact order (scans usually are): nothing to gain
         order = np.empty(n, np.int64)
         k.bfs_order(W.indptr, W.indices, order)
         rank = np.empty(n, W.indices.dtype)
@@ -156,7 +199,6 @@ def _bfs_reordered(W, X, passes):
         new_indptr = np.zeros(n + 1, W.indptr.dtype)
         np.cumsum(np.diff(W.indptr)[order], out=new_indptr[1:])
         new_indices = np.empty_like(W.indices)
-        blocks = policy.blocks(n)
         rows = policy.bounds(n, blocks)
         policy.in_blocks(blocks, lambda t: k.relabel_rows(W.indptr, W.indices, order, rank, new_indptr,
                                                           new_indices, rows[t], rows[t + 1]))
@@ -166,9 +208,9 @@ def _bfs_reordered(W, X, passes):
     return type(W)(new_indptr, new_indices, check=False), np.take(X, order, axis=0), rank
 
 
-def _run(W, X, coeffs, callback, every, use_numba):
-    with policy.Team(policy.blocks(X.shape[0]) if use_numba else 1) as team:
-        step = _numba_step(W, X, len(coeffs), team) if use_numba else None
+def _run(W, X, coeffs, callback, every, path):
+    with policy.Team(path.blocks if path.kind == "numba" else 1) as team:
+        step = _numba_step(W, X, len(coeffs), team) if path.kind == "numba" else None
         product, src, total = None, X, len(coeffs)
         for p, c in enumerate(coeffs):
             dst = None
@@ -201,7 +243,10 @@ class _NumpyUniform:
     """``W @ x`` of a small neighbour-list operator in numpy alone (no scipy import): each row's
     neighbours summed in order, then scaled by ``1 / deg`` (as the compiled kernel scales its sums).
     The neighbours sit in a (max degree, n) table, short rows padded with a zero row, so that a pass is
-    one gather and a few whole-array additions (numpy's per-call cost rules at this size)."""
+    a few gathers and whole-array additions (numpy's per-call cost rules at this size), over blocks of
+    ``_CHUNK`` rows so that the gathered rows stay in the cache."""
+
+    _CHUNK = 8192
 
     @staticmethod
     def suits(W):
@@ -221,14 +266,17 @@ class _NumpyUniform:
 
     def __matmul__(self, x):
         n = len(x)
+        out = np.zeros(x.shape)
+        if not len(self.table):
+            return out
         padded = np.empty((n + 1,) + x.shape[1:])
         padded[:n], padded[n] = x, 0.0
-        parts = np.take(padded, self.table, axis=0)  # (max degree, n, d)
-        if not len(parts):
-            return np.zeros(x.shape)
-        out = parts[0].copy()
-        for k in range(1, len(parts)):
-            out += parts[k]
+        for a in range(0, n, self._CHUNK):
+            parts = np.take(padded, self.table[:, a:a + self._CHUNK], axis=0)  # (max degree, rows, d)
+            o = out[a:a + self._CHUNK]
+            o[...] = parts[0]
+            for k in range(1, len(parts)):
+                o += parts[k]
         out *= self.scale
         return out
 
@@ -242,7 +290,8 @@ def _kernel_operator(W):
 
 
 def _numba_step(W, X, passes, team):
-    """A function ``step(p, c, src) -> dst`` running pass ``p`` compiled, or None without numba."""
+    """A function ``step(p, c, src) -> dst`` running pass ``p`` compiled on the team's row blocks, or
+    None without numba."""
     k = policy.kernels()
     if k is None:
         return None
@@ -252,37 +301,13 @@ def _numba_step(W, X, passes, team):
     rows = policy.bounds(n, team.count)
     # Ping-pong buffers: pass p writes bufs[p % 2] and reads the other (or x itself, never written).
     bufs = [np.empty_like(X), np.empty_like(X) if passes > 1 else None]
-    timing = {True: None, False: None}  # seconds of the last parallel / serial pass
 
     def step(p, c, src):
-        dst = bufs[p % 2]
-        c = float(c)
-        parallel = team.count > 1 and _parallel_now(p, passes, timing)
-        t0 = time.perf_counter()
-        if parallel:
-            team.run(lambda t: rows_kernel(*args, src, c, dst, rows[t], rows[t + 1]))
-        else:
-            rows_kernel(*args, src, c, dst, 0, n)
-        timing[parallel] = time.perf_counter() - t0
+        dst, c = bufs[p % 2], float(c)
+        team.run(lambda t: rows_kernel(*args, src, c, dst, rows[t], rows[t + 1]))
         return dst
 
     return step
-
-
-def _parallel_now(p, passes, timing):
-    """Whether pass p runs on all threads. When another process holds a core, the second thread
-    waits for a time slice at every pass and one thread is faster. So with enough passes, passes 2
-    and 3 of every ``_PROBE`` run in parallel and on one thread (after passes 0 and 1 have touched
-    both buffers and woken the threads), and one thread runs the others only if it was clearly
-    faster. Rows are independent, so this changes no result, only the time."""
-    if passes < 6:
-        return True
-    phase = p % _PROBE
-    if phase in (2, 3):
-        return phase == 2
-    if timing[True] is None or timing[False] is None:
-        return True
-    return timing[False] > _SERIAL_MARGIN * timing[True]
 
 
 # --------------------------------------------------------------------------------------------------

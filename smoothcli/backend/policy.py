@@ -7,8 +7,8 @@
     scipy's sparse products, or numpy alone for small jobs (so that a batch of small files never
     imports scipy, about 0.2 s, most of a small file's run).
 
-numba is imported lazily, and only when the job is big enough to repay its import and the loading of
-the cached machine code (see ``_COSTS``), so a batch of small files never imports it.
+numba is imported lazily, and only for a job of at least ``NUMBA_SIZE`` coordinates (or after
+:func:`warm_up`), so a batch of small files never imports it.
 ``SMOOTHCLI_BACKEND=scipy`` forces the fallback, ``SMOOTHCLI_BACKEND=numba`` uses the compiled
 kernels whatever the size.
 
@@ -32,21 +32,25 @@ __all__ = ["ENV_BACKEND", "choose_backend", "warm_up", "set_threads", "get_threa
 
 ENV_BACKEND = "SMOOTHCLI_BACKEND"
 
-# The one-off cost of switching to numba in a fresh process and the time it saves per vertex, pass
-# and coordinate column, rounded up (costs) and down (saving) from bench/RESULTS.md on the 2-core
-# machine: import 0.2 s, load 0.29 s, compile 2.3 s; at 655k vertices scipy 28-30 ms a pass, the
-# compiled kernel 12-14 ms (7e-9 s per vertex x column), slower when another process holds a core.
-_COSTS = {
-    "import": 0.25,  # `import numba` (s)
-    "load": 0.35,  # loading the cached kernels (s)
-    "compile": 4.0,  # compiling them when no cache exists (first run, read-only install) (s)
-    "saved": 4.0e-9,  # scipy minus numba, per vertex x pass x column (s)
+# Which back end a job takes depends on its size only, never on timings or on the process's history,
+# so that the same call gives the same bits wherever it runs (a file of a batch, whichever worker
+# takes it) -- and not on the number of passes: on one mesh a longer job then never takes less time
+# than a shorter one (numba's passes are faster, so switching to it at some pass count would make
+# the next count quicker). Without warm_up(), numba runs from this many coordinates (rows x columns):
+# there, its one-off cost in a fresh process (import + loading the cached kernels, ``_COSTS``) is at
+# most about half a default job (Taubin, 10 iterations, with the build), and it is repaid by about 30
+# iterations; every later job of the process runs 2-3x faster. See bench/kernel.py's path figures.
+NUMBA_SIZE = 1_000_000
+NUMBA_SIZE_UNCACHED = 8_000_000  # ... when the kernels must be compiled (no cache on disk): seconds
+_COSTS = {  # seconds, one-off, measured in fresh processes (bench/kernel.py cold_figures)
+    "import": 0.2,  # `import numba`
+    "load": 0.3,  # loading the cached kernels a filter uses
+    "compile": 4.0,  # compiling them when no cache exists (first run, read-only install)
 }
-# With the kernels loaded, numba wins from about this many rows (below, its call overhead dominates),
-# and two threads from about this many (below, waking the second thread costs more than it saves).
+# After warm_up(), numba runs from this many rows (below, its call overhead dominates); row blocks
+# run on all threads from this many rows (below, waking the other threads costs more than it saves).
 MIN_ROWS_WARM = 2000
 MIN_ROWS_PARALLEL = 20000
-BUILD_PASSES = 55  # numba saves about as much on an edge-pattern build as on this many passes
 
 
 class _State:
@@ -55,6 +59,7 @@ class _State:
     error = None  # why numba is unusable (import or compile failure), or None
     cached = None  # whether numba could cache the machine code on disk
     threads = None  # requested thread count (None: all cores)
+    warm = False  # warm_up() loaded the kernels: numba from MIN_ROWS_WARM rows
 
 
 def mode():
@@ -86,33 +91,36 @@ def cache_present():
 
 
 def switch_cost():
-    """Seconds a fresh switch to the compiled kernels costs now (0 once they are loaded)."""
-    if _State.kernels is not None:
-        return 0.0
-    cost = 0.0 if "numba" in sys.modules else _COSTS["import"]
-    return cost + (_COSTS["load"] if cache_present() else _COSTS["compile"])
+    """Seconds a fresh process pays to switch to the compiled kernels (import, then load or compile)."""
+    return _COSTS["import"] + (_COSTS["load"] if cache_present() else _COSTS["compile"])
 
 
 def choose_backend(n, passes, d=3, build=False):
     """The back end for a job of ``passes`` passes over ``n`` rows of ``d`` columns: 'numba' or 'scipy'.
 
     ``build=True`` counts an edge-pattern build too (what a filter call does): pass the answer to the
-    build and the passes alike, so that one back end serves both.
+    build and the passes alike, so that one back end serves both. The answer depends on the size
+    ``n x d`` only (numba from ``NUMBA_SIZE`` coordinates, or from ``MIN_ROWS_WARM`` rows after
+    :func:`warm_up`), on ``SMOOTHCLI_BACKEND`` and on numba being installed: not on ``passes``
+    (except that no pass and no build is no job), so a longer job on a mesh never takes less time
+    than a shorter one, and never on timings or on what the process ran before.
 
     Examples
     --------
     >>> choose_backend(100, 20)  # 100 vertices, 10 Taubin iterations: never worth importing numba
     'scipy'
     """
-    n, d, passes = int(n), int(d), int(passes) + (BUILD_PASSES if build else 0)
+    n, d = int(n), int(d)
     use = mode()
-    if use == "scipy" or passes == 0 or not numba_available():
+    if use == "scipy" or (int(passes) == 0 and not build) or not numba_available():
         return "scipy"
     if use == "numba":
         return "numba"
     if n < MIN_ROWS_WARM:
         return "scipy"
-    return "numba" if n * d * passes * _COSTS["saved"] > switch_cost() else "scipy"
+    if _State.warm:
+        return "numba"
+    return "numba" if n * d >= (NUMBA_SIZE if cache_present() else NUMBA_SIZE_UNCACHED) else "scipy"
 
 
 def kernels():
@@ -258,21 +266,22 @@ def in_blocks(count, job):
 
 
 def warm_up():
-    """Load the compiled kernels now (numba's import and cached machine code, about 0.4 s once), so
-    that every later call of this process with at least ``MIN_ROWS_WARM`` rows uses them; returns the
+    """Load the compiled kernels now (numba's import and cached machine code, about half a second
+    once), so that every later job of this process from ``MIN_ROWS_WARM`` rows uses them; returns the
     back end in use, 'numba' or 'scipy'.
 
-    A fresh process only loads them for a problem big enough to repay that cost (see ``_COSTS``), so
-    a long-running process (a server, a notebook, a benchmark) that will smooth many meshes should
-    call this once. Results change only in the last bits (the back ends sum in different orders).
+    Without it, only jobs from ``NUMBA_SIZE`` coordinates load and use them (a small job never pays
+    that cost), so a long-running process (a server, a notebook, a benchmark) that will smooth many
+    meshes should call this once. Results change only in the last bits (the back ends sum in
+    different orders).
 
     Examples
     --------
     >>> warm_up() in ("numba", "scipy")
     True
     """
-    if mode() != "scipy":
-        kernels()
+    if mode() != "scipy" and kernels() is not None:
+        _State.warm = True
     return "numba" if mode() != "scipy" and numba_available() else "scipy"
 
 
@@ -282,9 +291,9 @@ def backend_info():
     Examples
     --------
     >>> sorted(backend_info())
-    ['available', 'cached', 'error', 'loaded', 'mode', 'numba', 'threads']
+    ['available', 'cached', 'error', 'loaded', 'mode', 'numba', 'threads', 'warm']
     """
     numba = sys.modules.get("numba")
     return {"mode": mode(), "numba": getattr(numba, "__version__", None), "available": numba_available(),
-            "loaded": _State.kernels is not None, "cached": _State.cached, "error": _State.error,
-            "threads": get_threads()}
+            "loaded": _State.kernels is not None, "warm": _State.warm, "cached": _State.cached,
+            "error": _State.error, "threads": get_threads()}

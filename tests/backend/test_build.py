@@ -2,7 +2,7 @@
 normalisation and clamping."""
 import numpy as np
 import pytest
-from conftest import NEEDS_NUMBA, icosphere
+from conftest import icosphere
 
 from smoothcli.backend import build, policy
 from smoothcli.backend.arrays import kernel_array
@@ -113,9 +113,8 @@ def test_edge_pattern_drops_self_edges_and_keeps_isolated_rows(engine):
     np.testing.assert_array_equal(counts, [0, 0])  # segments: on no face
 
 
-@NEEDS_NUMBA
 @pytest.mark.parametrize("k", [5, 8, 9, 20, 64, 70])
-def test_edge_pattern_and_cotangent_weights_at_high_valence(engine, k):
+def test_edge_pattern_and_cotangent_weights_at_high_valence(compiled, k):
     # A closed bipyramid: its two apexes have valence k, so their rows take each path of the ring check
     # (unrolled up to 8, the general rank count, and the sort beyond 63 / 32 entries).
     from smoothcli.operators import smoothing_operator
@@ -132,8 +131,7 @@ def test_edge_pattern_and_cotangent_weights_at_high_valence(engine, k):
     np.testing.assert_allclose(a.data, b.data, rtol=1e-13, atol=0)
 
 
-@NEEDS_NUMBA
-def test_read_only_inputs_reuse_the_compiled_kernels(engine):
+def test_read_only_inputs_reuse_the_compiled_kernels(compiled):
     # numba compiles a separate version of a kernel for read-only arrays (seconds, the first time):
     # read-only faces, positions and operators are copied to writeable ones instead, same result.
     V, F = icosphere(3)

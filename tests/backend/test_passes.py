@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from conftest import NEEDS_NUMBA, icosphere, noisy
+from conftest import icosphere, noisy
 
 from smoothcli.backend import apply_passes, backend_info, combine, matvec, passes, policy
 from smoothcli.errors import ParameterError
@@ -208,8 +208,7 @@ def test_scipy_and_numpy_only_products_agree(monkeypatch, scipy_rows):
     np.testing.assert_array_equal(apply_passes(empty, np.ones((3, 2)), [0.5]), [[1, 1], [0.5, 0.5], [1, 1]])
 
 
-@NEEDS_NUMBA
-def test_breadth_first_renumbering_gives_the_same_bits(engine, monkeypatch):
+def test_breadth_first_renumbering_gives_the_same_bits(compiled, monkeypatch):
     # Long runs on a UniformOperator whose rows gather from far apart are renumbered breadth-first
     # (gathers from nearby memory) and back: every row adds the same numbers in the same order, so the
     # result must be bit for bit the one in the original order. Scattered on purpose: a random
@@ -229,14 +228,16 @@ def test_breadth_first_renumbering_gives_the_same_bits(engine, monkeypatch):
     monkeypatch.setattr(passes, "_REORDER_WINDOW", 16)  # "far" at the scale of this small mesh
     monkeypatch.setattr(passes, "_REORDER_PASSES", 10**9)
     plain = apply_passes(W, X, TAUBIN * 20, callback=calls.append)
+    assert not passes.choose_path(W, 3, len(TAUBIN) * 20).reorder
     monkeypatch.setattr(passes, "_REORDER_PASSES", 4)
-    assert passes._bfs_reordered(W, X, len(TAUBIN) * 20) is not None  # it does renumber this one
+    assert passes.choose_path(W, 3, len(TAUBIN) * 20).reorder  # it does renumber this one
     calls_r = []
     got = apply_passes(W, X, TAUBIN * 20, callback=calls_r.append)
     assert np.array_equal(got, plain) and calls_r == calls
-    assert passes._bfs_reordered(W, X, 3) is None  # too few passes
+    assert not passes.choose_path(W, 3, 3).reorder  # too few passes
+    assert not passes.choose_path(W.tocsr(), 3, 100).reorder  # a CSR matrix is run as it is
     monkeypatch.setattr(passes, "_REORDER_WINDOW", window)  # the real window: this mesh fits in it
-    assert passes._bfs_reordered(W, X, 100) is None
+    assert not passes.choose_path(W, 3, 100).reorder
 
 
 # ------------------------------------------------------------------------------------------ combine
@@ -272,6 +273,9 @@ def test_combine_matches_its_formula(engine, kind, d):
         assert got.shape == (n, d) and np.all(np.abs(got - ref) <= tol)
         if engine == "scipy" and kind == "weighted":
             assert np.array_equal(got, ref)  # scipy's product, then the terms in order: the formula
+        if d == 3:  # the compiled d = 3 sweep does per column what the general loop does
+            columns = [combine(W, src[:, [q]], a, [(c, X[:, [q]]) for c, X in terms]) for q in range(3)]
+            assert np.array_equal(got, np.hstack(columns))
         acc0 = rng.normal(size=(n, d))
         acc = acc0.copy()
         out = np.empty((n, d))

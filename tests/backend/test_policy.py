@@ -38,23 +38,27 @@ def test_forced_scipy_backend(monkeypatch):
     assert backend_info()["mode"] == "scipy"
 
 
-def test_size_rule(monkeypatch):
+def test_size_rule(monkeypatch, fresh_state):
+    # numba from NUMBA_SIZE coordinates (a fresh process pays its one-off cost only there), from
+    # MIN_ROWS_WARM rows after warm_up(); the number of passes never changes the answer
     monkeypatch.delenv(policy.ENV_BACKEND, raising=False)
-    # a fresh process only switches to numba when the saved time repays importing it
+    monkeypatch.setattr(policy, "cache_present", lambda: True)
+    fresh_state.warm = False
+    big = "numba" if HAS_NUMBA else "scipy"
     assert choose_backend(100, 20) == "scipy"
     assert choose_backend(655362, 0) == "scipy"  # nothing to run
-    assert choose_backend(655362, 100) == ("numba" if HAS_NUMBA else "scipy")
-    saved = 655362 * 3 * 100 * policy._COSTS["saved"]
-    assert saved > policy._COSTS["import"] + policy._COSTS["load"]
-
-
-@NEEDS_NUMBA
-def test_size_rule_counts_the_build(monkeypatch):
-    monkeypatch.delenv(policy.ENV_BACKEND, raising=False)
-    monkeypatch.setattr(policy, "switch_cost", lambda: 0.5)  # as in a fresh process
-    n = 10**6  # 20 passes save ~0.24 s: not worth 0.5 s alone; with the build (~0.66 s more) it is
-    assert choose_backend(n, 20) == "scipy"
-    assert choose_backend(n, 20, build=True) == "numba"
+    assert choose_backend(655362, 0, build=True) == big  # a build alone
+    for passes in (1, 10, 20, 100, 10**6):
+        assert choose_backend(655362, passes) == big == choose_backend(655362, passes, build=True)
+        assert choose_backend(163842, passes) == "scipy"
+        assert choose_backend(policy.NUMBA_SIZE // 2, passes, d=2) == big
+        assert choose_backend(policy.NUMBA_SIZE // 2 - 1, passes, d=2) == "scipy"
+    monkeypatch.setattr(policy, "cache_present", lambda: False)  # compiling costs seconds
+    assert choose_backend(655362, 20) == "scipy" and choose_backend(3 * 10**6, 20) == big
+    if HAS_NUMBA:
+        assert warm_up() == "numba" and backend_info()["warm"]
+        assert choose_backend(163842, 20) == choose_backend(policy.MIN_ROWS_WARM, 1) == "numba"
+        assert choose_backend(policy.MIN_ROWS_WARM - 1, 100) == "scipy"
 
 
 def test_numba_missing_falls_back_to_scipy(monkeypatch, fresh_state):
@@ -144,7 +148,7 @@ def test_small_problems_never_import_numba():
 def test_env_scipy_keeps_numba_out_of_a_big_problem(mode):
     code = ("import sys, numpy as np, scipy.sparse as sp\n"
             "from smoothcli.backend import apply_passes, policy\n"
-            "policy._COSTS['saved'] = 1.0  # make this small problem count as a big one\n"
+            "policy.NUMBA_SIZE = policy.NUMBA_SIZE_UNCACHED = 1  # make this small problem count as a big one\n"
             "n = 3000\n"
             "apply_passes(sp.eye(n, format='csr'), np.ones((n, 3)), [0.5] * 4)\n"
             "print('numba' in sys.modules)")
@@ -249,15 +253,26 @@ def test_backend_info_and_warm_up():
     assert warm_up() == ("numba" if info["available"] and info["mode"] != "scipy" else "scipy")
 
 
-def test_parallel_or_serial_is_chosen_by_timing():
+def test_the_path_is_a_rule_on_sizes(monkeypatch, fresh_state):
+    # issue 17: the path (back end, row blocks, breadth-first order) depends on sizes only, and the
+    # same inputs take the same path whatever the timings
     from smoothcli.backend import passes
+    from smoothcli.operators import uniform_operator
 
-    timing = {True: None, False: None}
-    assert all(passes._parallel_now(p, 5, timing) for p in range(5))  # too few passes to compare
-    assert [passes._parallel_now(p, 100, timing) for p in range(4)] == [True, True, True, False]
-    timing.update({True: 2.0, False: 1.0})  # a busy core: one thread was faster
-    assert not passes._parallel_now(4, 100, timing)
-    assert passes._parallel_now(passes._PROBE + 2, 100, timing)  # probe again
-    assert not passes._parallel_now(passes._PROBE + 3, 100, timing)
-    timing.update({True: 1.0, False: 0.9})  # not clearly faster: stay parallel
-    assert passes._parallel_now(passes._PROBE + 4, 100, timing)
+    monkeypatch.delenv(policy.ENV_BACKEND, raising=False)
+    monkeypatch.setattr(policy, "cache_present", lambda: True)
+    fresh_state.warm = False
+    U = uniform_operator(np.array([[0, 1, 2], [0, 2, 3]]), 4, boundary="free")
+    assert str(passes.choose_path(U, 3, 20)) == "numpy"  # small neighbour lists: numpy alone
+    assert str(passes.choose_path(U.tocsr(), 3, 20)) == "scipy"
+    if HAS_NUMBA:
+        assert str(passes.choose_path(U, 3, 20, backend="numba")) == "numba x1"  # 4 rows: one block
+        monkeypatch.setattr(policy, "get_threads", lambda: 2)
+        monkeypatch.setattr(passes, "_REORDER_ROWS", 0)
+        monkeypatch.setattr(passes, "_REORDER_WINDOW", 0)  # every entry is "far"
+        monkeypatch.setattr(policy, "MIN_ROWS_PARALLEL", 4)
+        paths = {str(passes.choose_path(U, 3, p, backend="numba")) for p in range(passes._REORDER_PASSES)}
+        assert paths == {"numba x2"}
+        assert str(passes.choose_path(U, 3, passes._REORDER_PASSES, backend="numba")) == "numba x2 bfs"
+    assert policy.blocks(policy.MIN_ROWS_PARALLEL - 1) == 1
+    assert policy.blocks(policy.MIN_ROWS_PARALLEL) == policy.get_threads()
