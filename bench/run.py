@@ -9,6 +9,7 @@ Benchmarks report; they never fail on a speed figure.
 """
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -51,7 +52,7 @@ def machine():
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
-        "numba": version("numba"),
+        "numba": version("numba") if importlib.util.find_spec("numba") else None,  # the optional `fast` extra
         "platform": platform.platform(),
     }
     for mod in ("trimesh", "open3d", "pymeshlab", "igl"):
