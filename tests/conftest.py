@@ -74,7 +74,8 @@ def _use_engine(monkeypatch, param):
     name = param.split("-")[0]
     monkeypatch.setenv(policy.ENV_BACKEND, name)
     parallel = param == "numba-parallel"
-    monkeypatch.setattr(policy, "MIN_ROWS_PARALLEL", 0 if parallel else 10**12)
+    for name_ in ("MIN_ROWS_PARALLEL", "MIN_ROWS_PARALLEL_ONCE"):
+        monkeypatch.setattr(policy, name_, 0 if parallel else 10**12)
     if parallel:
         monkeypatch.setattr(policy, "get_threads", lambda: 3)
     return name

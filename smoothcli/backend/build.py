@@ -258,7 +258,7 @@ def normalise_rows(indptr, data, stay, backend=None):
         out, flags = np.empty(len(data)), stay.astype(np.uint8)
         ip = np.asarray(indptr, dtype=np.int64)
         data = kernel_array(data, np.float64)
-        blocks = policy.blocks(n)
+        blocks = policy.blocks(n, once=True)
         rows = policy.bounds(n, blocks)
         policy.in_blocks(blocks, lambda t: k.normalise_rows(ip, data, flags, out, rows[t], rows[t + 1]))
         return out, flags.view(bool)

@@ -433,7 +433,7 @@ def _combine_numba(k, W, X, a, coef, terms, dst, acc, w):
     t = terms + [empty] * (_MAX_TERMS - len(terms))
     out = np.empty((n, d)) if dst is None else dst.reshape(n, d)
     acc2 = empty if acc is None else acc.reshape(n, d)
-    blocks = policy.blocks(n)
+    blocks = policy.blocks(n, once=True)
     rows = policy.bounds(n, blocks)
     policy.in_blocks(blocks, lambda b: k.combine_rows(args[0], args[1], data, X, a, coef, t[0], t[1], t[2],
                                                        out, acc2, w, rows[b], rows[b + 1]))

@@ -48,9 +48,11 @@ _COSTS = {  # seconds, one-off, measured in fresh processes (bench/kernel.py col
     "compile": 4.0,  # compiling them when no cache exists (first run, read-only install)
 }
 # After warm_up(), numba runs from this many rows (below, its call overhead dominates); row blocks
-# run on all threads from this many rows (below, waking the other threads costs more than it saves).
+# run on all threads from this many rows (below, waking the other threads costs more than it saves),
+# or from the second number for a single sweep, which also starts and joins its threads (0.2 ms).
 MIN_ROWS_WARM = 2000
 MIN_ROWS_PARALLEL = 20000
+MIN_ROWS_PARALLEL_ONCE = 100_000
 
 
 class _State:
@@ -180,10 +182,11 @@ def get_threads():
     return cores if _State.threads is None else min(_State.threads, cores)
 
 
-def blocks(n):
-    """Row blocks to run in parallel for ``n`` rows: 1 (serial) for small problems or one thread."""
+def blocks(n, once=False):
+    """Row blocks to run in parallel for ``n`` rows: 1 (serial) for small problems or one thread.
+    ``once``: for a single sweep over the rows (its threads start and end with it), not many passes."""
     threads = get_threads()
-    return 1 if threads == 1 or n < MIN_ROWS_PARALLEL else threads
+    return 1 if threads == 1 or n < (MIN_ROWS_PARALLEL_ONCE if once else MIN_ROWS_PARALLEL) else threads
 
 
 def bounds(n, count):
