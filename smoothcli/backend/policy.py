@@ -245,9 +245,9 @@ class Team:
         finally:
             for _ in self._go:  # the other blocks still read and write the caller's arrays: wait
                 self._done.acquire()
-        if self._errors:
-            exc, self._errors = self._errors[0], []
-            raise exc
+            errors, self._errors = self._errors, []
+        if errors:
+            raise errors[0]
 
     def __exit__(self, *exc):
         self._job = None
