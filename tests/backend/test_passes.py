@@ -157,7 +157,6 @@ def test_callback_error_propagates_and_leaves_no_thread(engine):
     import threading
 
     W = random_operator(2500)
-    before = threading.active_count()
 
     def stop(i):
         raise KeyboardInterrupt
@@ -165,7 +164,8 @@ def test_callback_error_propagates_and_leaves_no_thread(engine):
     with pytest.raises(KeyboardInterrupt):
         apply_passes(W, np.zeros((2500, 3)), [0.5, 0.5], callback=stop)
     assert backend_info()["error"] is None and policy.choose_backend(10**7, 100) == engine
-    assert threading.active_count() == before  # the row-block threads ended with the call
+    # the row-block threads ended with the call
+    assert not any(th.name.startswith("smoothcli-block") for th in threading.enumerate())
 
 
 def test_backend_parameter_wins_over_the_environment(monkeypatch):

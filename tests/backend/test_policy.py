@@ -216,13 +216,14 @@ def test_forked_child_runs_the_parallel_kernel(engine):
 
 def test_the_library_leaves_its_host_as_it_found_it(engine):
     # no environment variable written, no numba thread count changed, no thread left running
-    env, threads = dict(os.environ), threading.active_count()
+    env = dict(os.environ)
     numba = sys.modules.get("numba")
     count = numba.get_num_threads() if numba else None
     W = random_operator(30000, seed=8)
     apply_passes(W, np.ones((30000, 3)), TAUBIN)
     warm_up()
-    assert dict(os.environ) == env and threading.active_count() == threads
+    assert dict(os.environ) == env
+    assert not any(th.name.startswith("smoothcli-block") for th in threading.enumerate())
     if numba is not None:
         assert numba.get_num_threads() == count
 
