@@ -19,7 +19,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 @pytest.fixture
 def fresh_state():
     """Save and restore the back-end state around a test that breaks it on purpose."""
-    saved = {k: getattr(policy._State, k) for k in ("kernels", "error", "cached", "threads")}
+    saved = {k: getattr(policy._State, k) for k in ("kernels", "error", "cached", "threads", "warm")}
     yield policy._State
     for k, v in saved.items():
         setattr(policy._State, k, v)
@@ -32,7 +32,7 @@ def run_python(code, **env):
     return p.stdout.strip()
 
 
-def test_forced_scipy_backend(monkeypatch):
+def test_forced_scipy_backend(monkeypatch, fresh_state):
     monkeypatch.setenv(policy.ENV_BACKEND, "scipy")
     assert choose_backend(10**7, 100) == "scipy" and warm_up() == "scipy"
     assert backend_info()["mode"] == "scipy"
@@ -214,7 +214,7 @@ def test_forked_child_runs_the_parallel_kernel(engine):
     np.testing.assert_array_equal(out, ref)
 
 
-def test_the_library_leaves_its_host_as_it_found_it(engine):
+def test_the_library_leaves_its_host_as_it_found_it(engine, fresh_state):
     # no environment variable written, no numba thread count changed, no thread left running
     env = dict(os.environ)
     numba = sys.modules.get("numba")
@@ -248,7 +248,7 @@ def test_a_fresh_process_keeps_its_environment_after_a_big_job():
     assert changed == [] and imported == HAS_NUMBA and threads_kept in (True, None)
 
 
-def test_backend_info_and_warm_up():
+def test_backend_info_and_warm_up(fresh_state):
     info = backend_info()
     assert info["available"] == (HAS_NUMBA and info["error"] is None)
     assert warm_up() == ("numba" if info["available"] and info["mode"] != "scipy" else "scipy")
