@@ -179,7 +179,7 @@ def run(names=None, repeats=5, log=lambda s: None):
     if importlib.util.find_spec("pyvista") is None:
         log("low-pass peers skipped: pyvista (VTK) is not installed (pip install -e '.[bench]')")
         return None
-    from smoothcli.kernels import warm_up
+    from smoothcli.backend import warm_up
 
     warm_up()  # the compiled kernels loaded, as the peers' libraries are
     result = {"date": time.strftime("%Y-%m-%d %H:%M"), "repeats": repeats, "sinc": SINC, "hc": HC,

@@ -9,6 +9,7 @@ Benchmarks report; they never fail on a speed figure.
 """
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -53,7 +54,7 @@ def machine():
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
-        "numba": version("numba"),
+        "numba": version("numba") if importlib.util.find_spec("numba") else None,  # the optional `fast` extra
         "platform": platform.platform(),
     }
     for mod in ("trimesh", "open3d", "pymeshlab", "igl"):
@@ -78,7 +79,7 @@ def compare(mesh, methods, repeats, log):
     log(f"{label}: {len(V)} vertices, {len(F)} faces; methods {', '.join(methods)}")
     times = {m: [] for m in methods}
     outputs = {}
-    from smoothcli.kernels import warm_up
+    from smoothcli.backend import warm_up
 
     warm_up()  # numba loaded, as the peers' libraries are: in-process figures are warm (see process.py for cold)
     for m in methods:  # warm-up (imports, caches, first touch); not timed
@@ -183,6 +184,17 @@ def summary_lines(result):
             if "smoothcli_uniform_own_rows" in k:
                 line += f" (rows reading only their own vertex: {fmt_t(k['smoothcli_uniform_own_rows'])})"
         out.append(line)
+    by_mesh = {}
+    for r in result.get("paths", []):
+        by_mesh.setdefault(r["mesh"], []).append(r)
+    for mesh, rs in by_mesh.items():  # issue 17: the path taken, and the time of each one it could take
+        chosen = [r["times"][r["chosen"]] for r in rs if r["chosen"] in r["times"]]
+        grows = all(b >= a for a, b in zip(chosen, chosen[1:], strict=False))
+        out.append(f"paths, {mesh} (Taubin N iterations, build included; chosen without warm_up; "
+                   f"{'time grows with N' if grows else 'TIME FALLS WITH N'}): " + "; ".join(
+                       f"N={r['N']}: {r['chosen']} " + ", ".join(
+                           f"{'*' if p == r['chosen'] else ''}{p} {fmt_t(t)}" for p, t in r["times"].items())
+                       for r in rs))
     b = result.get("build")
     if b:
         parts = [
@@ -306,6 +318,7 @@ def main(argv=None):
         "load_before": round(os.getloadavg()[0], 2),
         "peers": [],
         "kernel": [],
+        "paths": [],
         "process": {},
     }
     for name in names:
@@ -314,6 +327,10 @@ def main(argv=None):
         k = kernel_figures.pass_figures(V, F, rounds=1 if args.smoke else repeats)
         k["mesh"] = rows[0]["mesh"]
         result["kernel"].append(k)
+        log("paths")
+        for r in kernel_figures.path_figures(V, F, ns=(2,) if args.smoke else kernel_figures.PATH_NS,
+                                             rounds=1 if args.smoke else repeats):
+            result["paths"].append({"mesh": rows[0]["mesh"], **r})
         if name == "ico8" or (args.smoke and name == names[-1]):
             log("operator builds")
             result["build"] = kernel_figures.build_figures(V, F, rounds=1 if args.smoke else repeats)

@@ -59,8 +59,8 @@ def cotangent(V, cells, iterations=None, lambda_=0.5, implicit=False, time_step=
     """
     import numpy as np
 
+    from smoothcli.backend import choose_backend as backend
     from smoothcli.filters import common
-    from smoothcli.kernels import backend
     from smoothcli.operators import check_weights, normalise, operator_parts
 
     if iterations is None:

@@ -85,7 +85,7 @@ def make_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> E
 def set_threads(n: int) -> None:
     """Threads of the compiled kernel (silently nothing when it is absent)."""
     try:
-        from smoothcli import kernels
+        from smoothcli import backend as kernels
     except ImportError:
         return
     try:

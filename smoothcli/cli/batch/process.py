@@ -208,7 +208,7 @@ class Job:
         import smoothcli.io  # noqa: F401
 
         try:
-            import smoothcli.kernels  # noqa: F401
+            import smoothcli.backend  # noqa: F401
         except ImportError:
             pass
 
