@@ -39,7 +39,7 @@ import numpy as np
 
 from smoothcli.errors import ParameterError
 
-__all__ = ["UniformOperator", "apply_passes", "set_threads", "get_threads", "backend", "backend_info",
+__all__ = ["UniformOperator", "apply_passes", "iterate_passes", "set_threads", "get_threads", "backend", "backend_info",
            "warm_up", "edge_pattern", "uniform_adjacency"]
 
 ENV_BACKEND = "SMOOTHCLI_BACKEND"
@@ -458,6 +458,54 @@ def apply_passes(W, x, coefficients, callback=None, every=1):
             W2, X2, rank = reordered
             out = np.take(_run(W2, X2, coeffs, callback, every, use_numba), rank, axis=0)
     return out.reshape(x.shape) if flat else out
+
+
+def iterate_passes(W, x, coefficients, passes_hint=400):
+    """Yield the result after each group of ``coefficients`` passes, for ever (the caller stops).
+
+    The same passes as ``apply_passes(W, x, coefficients * k)`` for k = 1, 2, ..., with the back end,
+    the product and the buffers chosen once (for about ``passes_hint`` passes in all) rather than at
+    every group: a caller that measures every iterate (``tune``) pays one group's passes and nothing
+    more. Each yielded array is new, so the caller may keep it.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> W = sp.csr_matrix(np.array([[0, 0.5, 0.5], [0.5, 0, 0.5], [0.5, 0.5, 0]]))
+    >>> x = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
+    >>> steps = iterate_passes(W, x, [0.5, -0.53])
+    >>> first, second = next(steps), next(steps)
+    >>> np.allclose(second, apply_passes(W, x, [0.5, -0.53] * 2)) and not np.shares_memory(first, second)
+    True
+    """
+    coeffs = [float(c) for c in np.asarray(coefficients, dtype=np.float64).ravel()]
+    X = np.require(np.asarray(x), dtype=np.float64, requirements=["C", "A", "W"])
+    if X.ndim != 2:
+        raise ValueError(f"x must be (n, d), got shape {X.shape}")
+    n, d = X.shape
+    if tuple(W.shape) != (n, n):
+        raise ValueError(f"W is {W.shape[0]}x{W.shape[1]} but x has {n} rows")
+    use_numba = bool(coeffs) and _choose(n, d, max(int(passes_hint), len(coeffs))) == "numba"
+    step = _numba_step(W, X, max(int(passes_hint), 2)) if use_numba else None
+    product, src, p = None, X, 0
+    while True:
+        for c in coeffs:
+            dst = None
+            if step is not None:
+                try:
+                    dst = step(p, c, src)
+                except Exception as exc:  # a compile or runtime failure: continue on scipy, for good
+                    _disable(exc)
+                    step = None
+            if dst is None:
+                if product is None:
+                    product = _numpy_uniform(W) if _numpy_uniform.suits(W) else _as_csr(W)
+                dst = np.asarray(product @ src)  # the operations and order of x + c * (W x - x)
+                dst -= src
+                dst *= c
+                dst += src
+            src, p = dst, p + 1
+        yield src.copy()
 
 
 def _bfs_reordered(W, X, passes):

@@ -5,6 +5,7 @@ others are listed here. Keeping scipy, trimesh and numpy out of ``smoothcli --he
 quick: the registry and the command modules import them inside their functions.
 """
 import importlib
+import sys
 
 import click
 
@@ -42,6 +43,15 @@ class LazyGroup(click.Group):
             return None
         module, attr, _ = COMMANDS[name]
         return getattr(importlib.import_module(module), attr)
+
+    def invoke(self, ctx):
+        # Ctrl-C in a command that does not handle it itself (design, info, ...): exit 130, the shell's
+        # code for SIGINT, with one line and no traceback, rather than click's "Aborted!" and exit 1
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            sys.stderr.write("interrupted\n")
+            sys.exit(130)
 
     def format_commands(self, ctx, formatter):
         specs = _filter_specs()

@@ -90,13 +90,11 @@ def run_passes(W, V, coefficients, passes_per_iteration, callback):
 
 
 def pass_steps(W, V, coefficients):
-    """The result after each iteration of ``coefficients`` passes, for ever (``tune`` stops it)."""
-    from smoothcli.kernels import apply_passes
+    """The result after each iteration of ``coefficients`` passes, for ever (``tune`` stops it): the
+    engine's own passes, with the back end set up once for the whole run."""
+    from smoothcli.kernels import iterate_passes
 
-    X = V
-    while True:
-        X = apply_passes(W, X, coefficients)  # the engine's own passes, one iteration at a time
-        yield X
+    return iterate_passes(W, V, coefficients)
 
 
 def restore_measure(V0, X, cells, W):

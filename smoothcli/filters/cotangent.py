@@ -147,8 +147,8 @@ def _steps(V, cells, lambda_, operator=None, **fixed):
 
 def _search(fixed):
     if fixed.get("implicit"):
-        return (r.SearchAxis("time_step", 0.01, 10.0, log=True),)
-    return (r.SearchAxis("lambda_", 0.05, 1.0, log=True),)
+        return (r.SearchAxis("time_step", 0.01, 10.0, log=True, low_limit=1e-4, high_limit=1000.0),)
+    return (r.SearchAxis("lambda_", 0.05, 1.0, log=True, low_limit=0.005),)  # lambda <= 1: a true bound
 
 
 SPEC = r.FilterSpec(
@@ -174,6 +174,7 @@ SPEC = r.FilterSpec(
     resolve=_resolve,
     steps=_steps,
     chained=lambda fixed: not fixed.get("implicit"),
+    smoother=lambda fixed: not fixed.get("implicit"),  # explicit passes of one operator: linear
     operator=_operator,
     search=_search,
     max_iterations=lambda fixed: 50 if fixed.get("implicit") else 300,

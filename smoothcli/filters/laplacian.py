@@ -107,7 +107,7 @@ SPEC = r.FilterSpec(
     response=response,
     steps=_steps,
     operator=_operator,
-    search=(r.SearchAxis("lambda_", 0.05, 1.0, log=True),),
+    search=(r.SearchAxis("lambda_", 0.05, 1.0, log=True, low_limit=0.005),),  # lambda <= 1: a true bound
     examples=("smoothcli laplacian noisy.ply smooth.ply -n 20 --lambda 0.3",
               "smoothcli laplacian scans/ smoothed/ --glob '*.obj' --jobs 2",
               "smoothcli noise in.ply - -f ply | smoothcli laplacian - out.ply -f ply"),

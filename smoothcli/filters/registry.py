@@ -152,14 +152,52 @@ def _num(x) -> str:
 class SearchAxis(NamedTuple):
     """A parameter ``smoothcli tune`` searches: between ``low`` and ``high``, on a log or linear scale.
 
-    ``cap(params)`` may lower ``high`` from the other parameters already chosen (e.g. the largest
-    stable pass band at a given lambda)."""
+    Attributes
+    ----------
+    name : str
+        The library keyword.
+    low, high : float
+        The range searched first.
+    log : bool
+        Search on a log scale (``low`` > 0).
+    cap : callable, optional
+        ``cap(params)`` may lower ``high`` from the parameters earlier in the search tuple (the largest
+        stable pass band at a given lambda). A cap that binds is a true bound.
+    kind : {'float', 'int', 'choice'}
+        Integers are searched as reals and rounded (an iteration count of a filter whose runs do not
+        chain); a choice axis (``choices``) is searched one value at a time.
+    low_limit, high_limit : float, optional
+        How far ``tune`` may widen the range when the best setting sits on that end; None means the
+        end is a true bound (the parameter's valid range, stability) and is never widened.
+
+    Examples
+    --------
+    >>> SearchAxis("lambda_", 0.05, 1.0, log=True, low_limit=0.005).widenable
+    (True, False)
+    >>> SearchAxis.of_choices("method", ("guided", "sun")).kind
+    'choice'
+    """
 
     name: str
     low: float
     high: float
     log: bool = False
     cap: Callable | None = None
+    kind: str = "float"
+    choices: tuple = ()
+    low_limit: float | None = None
+    high_limit: float | None = None
+
+    @classmethod
+    def of_choices(cls, name, choices):
+        """A choice axis: ``tune`` searches the other axes for each of ``choices``."""
+        return cls(name, 0.0, 0.0, kind="choice", choices=tuple(choices))
+
+    @property
+    def widenable(self) -> tuple:
+        """(low end, high end): whether ``tune`` may widen each end."""
+        return (self.low_limit is not None and self.low_limit < self.low,
+                self.high_limit is not None and self.high_limit > self.high)
 
 
 class FilterSpec(NamedTuple):
@@ -191,6 +229,25 @@ class FilterSpec(NamedTuple):
     operator : callable, optional
         ``operator(V, cells, **fixed)``: the operator ``steps`` and ``run`` can reuse (``operator=``),
         built once by ``tune``.
+    iteration_parameter : str
+        The count that ``steps`` advances and that ``tune`` searches as N (``iterations``); a family
+        without a parameter of that name has no N axis (its counts, if any, are search axes).
+    cost : callable, optional
+        ``cost(params)``: the relative cost of a run, in smoothing passes (default: N, one pass an
+        iteration; Taubin's iteration is two). ``tune`` prefers the cheapest setting among those
+        within its tolerance of the least error; the cost must not decrease with N.
+    smoother : bool or callable, optional
+        Whether the filter is a linear smoother with these fixed options (``smoother(fixed)``): with
+        the operator of ``operator`` passed in, ``run`` and ``steps`` filter any ``(n, p)`` array's
+        columns by one matrix S that does not depend on the array (so that ``tune`` can estimate the
+        trace of S with random probes), and the filters that ``tune --filter auto`` searches.
+        Default: ``linear`` when the family declares an operator.
+    operator_from_positions : bool or callable, optional
+        Whether the operator is computed from the vertex positions (cotangent, distance or gaussian
+        weights) rather than from the connectivity alone (``operator_from_positions(fixed)``). Then S
+        depends on the noise it filters, which generalised cross-validation does not allow, so ``tune``
+        without a clean reference only searches smoothers whose operator does not. Default: the
+        ``weights`` option is not uniform, or the family has no ``weights`` option.
     derived_from_search : tuple of str
         Parameters that ``resolve`` derives from searched ones, recorded with them (Taubin's mu).
     command_derived : tuple of str
@@ -219,6 +276,10 @@ class FilterSpec(NamedTuple):
     max_iterations: object = 300
     chained: Callable | None = None
     operator: Callable | None = None
+    iteration_parameter: str = "iterations"
+    cost: Callable | None = None
+    smoother: object = None
+    operator_from_positions: object = None
     derived_from_search: tuple = ()
     command_derived: tuple = ()
     examples: tuple = ()
@@ -240,6 +301,28 @@ class FilterSpec(NamedTuple):
     def chains(self, fixed) -> bool:
         """Whether ``steps`` gives every N of one run with these fixed options."""
         return self.steps is not None and (self.chained is None or bool(self.chained(fixed)))
+
+    def is_smoother(self, fixed) -> bool:
+        """Whether the filter is a linear smoother with these fixed options (see ``smoother``)."""
+        if self.smoother is None:
+            return self.linear and self.operator is not None
+        return bool(self.smoother(fixed)) if callable(self.smoother) else bool(self.smoother)
+
+    def operator_uses_positions(self, fixed) -> bool:
+        """Whether the operator is computed from the positions with these options (see
+        ``operator_from_positions``)."""
+        rule = self.operator_from_positions
+        if rule is None:
+            names = {p.name for p in self.parameters}
+            return "weights" not in names or fixed.get("weights", self.defaults().get("weights")) != "uniform"
+        return bool(rule(fixed)) if callable(rule) else bool(rule)
+
+    def run_cost(self, params) -> float:
+        """The relative cost of a run with these parameters, in passes (see ``cost``)."""
+        if self.cost is not None:
+            return float(self.cost(params))
+        n = params.get(self.iteration_parameter)
+        return float(n) if n is not None else 1.0
 
     def parameter(self, name) -> Parameter:
         for p in self.parameters:

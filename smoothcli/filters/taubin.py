@@ -288,9 +288,10 @@ def _steps(V, cells, lambda_, mu, operator=None, **fixed):
     return common.pass_steps(W, common.check_vertices(V), [float(lambda_), float(mu)])
 
 
-def largest_pass_band(lambda_):
+def largest_pass_band(lambda_, limit=0.5):
     """The largest pass band ``tune`` searches at this lambda: stable, not amplifying (per-iteration gain
-    at most ``1 + AMPLIFY_TOL``), and at most 0.5.
+    at most ``1 + AMPLIFY_TOL``), and at most ``limit`` (0.5, where tune starts; ``K_MAX`` for the
+    stability and amplification bound alone).
 
     The peak gain ``(1 + s)^2 / (4 s)`` with ``s = -mu / lambda`` stays within ``1 + t`` for
     ``s <= 1 + 2t + 2 sqrt(t + t^2)``; stability ``(1 - 2 lambda)(1 - 2 mu) >= -1`` gives
@@ -303,7 +304,7 @@ def largest_pass_band(lambda_):
     """
     t = AMPLIFY_TOL
     s = (1 + 2 * t + 2 * math.sqrt(t + t * t)) * (1 - 1e-9)
-    cap = min(0.5, (1.0 / lambda_) * (1 - 1 / s))
+    cap = min(limit, (1.0 / lambda_) * (1 - 1 / s))
     if lambda_ > 0.5:
         cap = min(cap, (1.0 / lambda_ - (2 * lambda_ - 1) / (1 - lambda_)) * (1 - 1e-9))
     return max(cap, 0.0)
@@ -335,8 +336,12 @@ SPEC = r.FilterSpec(
     operator=_operator,
     derived_from_search=("mu",),
     command_derived=("pass_band",),
-    search=(r.SearchAxis("lambda_", 0.05, 0.7071, log=True),
-            r.SearchAxis("pass_band", 0.0, 0.5, cap=lambda p: largest_pass_band(p["lambda_"]))),
+    # lambda 0.7071 is the largest stable one (at pass band 0, 1 - 4 lambda^2 >= -1) and pass band 0 the
+    # bilaplacian: true bounds; the small-lambda end and pass bands above 0.5 may be widened
+    search=(r.SearchAxis("lambda_", 0.05, 0.7071, log=True, low_limit=0.005),
+            r.SearchAxis("pass_band", 0.0, 0.5, cap=lambda p: largest_pass_band(p["lambda_"], limit=K_MAX),
+                         high_limit=1.0)),
+    cost=lambda p: 2 * p["iterations"],  # one iteration is a lambda pass and a mu pass
     examples=("smoothcli taubin noisy.ply smooth.ply         # -n 10 --lambda 0.5 --pass-band 0.1",
               "smoothcli taubin in.obj out.obj -n 5 --lambda 0.5 --mu -0.53 --boundary free",
               "  # = trimesh filter_taubin(m, lamb=0.5, nu=0.53, iterations=10)",
