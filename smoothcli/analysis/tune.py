@@ -823,6 +823,15 @@ def _problems(spec_list, fixed_of, data, budget, n_max_given):
     return out
 
 
+def _warm_up(data, budget, n_max):
+    """Load the compiled kernels when the whole search repays them (each run alone may not: the back
+    end is chosen per run, for its own passes)."""
+    from smoothcli.kernels import backend, warm_up
+
+    if backend(len(data.Y), int(budget) * 2 * int(n_max), data.stack.shape[1]) == "numba":
+        warm_up()
+
+
 def _max_iterations():
     from smoothcli.filters.registry import MAX_ITERATIONS
 
@@ -963,6 +972,7 @@ def tune(V_clean, V_noisy, cells, filter=AUTO, metric="rms", budget=200, weights
                                  "one with these options")
     crit = criterion(metric, V_clean, V_noisy, c, PROBES, seed)
     data = _Data(V_noisy, c, crit, max_volume_change)
+    _warm_up(data, budget, max_iterations or max(s.iteration_limit(fixed_of(s)) for s in spec_list))
     bud = _Budget(int(budget), callback)
     problems = _problems(spec_list, fixed_of, data, bud, max_iterations)
 

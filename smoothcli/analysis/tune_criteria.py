@@ -102,8 +102,10 @@ def _face_groups(cells):
 
 class NormalError:
     """Mean angle between corresponding face normals in degrees (``metrics.normal_error_deg``), with the
-    reference's unit normals computed once and the candidate's area vectors summed over each face's
-    fan of triangles on coordinate columns (no ``(m, 3)`` temporaries or ``np.cross``)."""
+    reference's unit normals n computed once and, for the candidate, each face's area vector m summed
+    over its fan of triangles on coordinate columns (no ``(m, 3)`` temporaries or ``np.cross``); the
+    angle is ``atan2(sqrt(|m|^2 - (n.m)^2), n.m)``, which for a unit n is ``atan2(|n x m|, n.m)`` (to
+    about 1e-8 radians: the reported figure is ``metrics``' own)."""
 
     name, probes, margin = "normal-error", None, 0.05
     schedule = staticmethod(sparse_schedule)
@@ -114,43 +116,78 @@ class NormalError:
         if V_clean.shape[1] not in (2, 3):
             raise ParameterError("metric 'normal-error' needs 2D or 3D vertices")
         self.C, self.cells = V_clean, cells
-        self.groups, self.m = _face_groups(cells)
+        groups, self.m = _face_groups(cells)
+        self.groups = [(rows, [np.ascontiguousarray(f[:, k]) for k in range(f.shape[1])]) for rows, f in groups]
         ref = face_area_vectors(V_clean, cells)
-        self.ok = np.any(ref != 0, axis=1)
+        ok = np.any(ref != 0, axis=1)
+        self.ok = None if ok.all() else ok
         self.n = [np.ascontiguousarray(c) for c in unit_rows(ref).T]
+        self.triangles = V_clean.shape[1] == 3 and len(self.groups) == 1 and len(self.groups[0][1]) == 3
 
     def start(self):
         return None
+
+    def _kernel(self):
+        """The compiled loop, when the smoothing kernels are loaded (numba already imported)."""
+        if not self.triangles:
+            return None
+        from smoothcli.kernels import backend_info
+
+        if not backend_info()["loaded"]:
+            return None
+        try:
+            from smoothcli.analysis._tune_numba import triangle_sides
+        except Exception:  # a broken numba: the numpy form
+            self.triangles = False
+            return None
+        return triangle_sides
 
     def area_vectors(self, X):
         """The area vector of each face as three columns (file order)."""
         cols = [np.ascontiguousarray(X[:, k]) for k in range(X.shape[1])]
         if len(cols) == 2:
             cols.append(np.zeros(len(X)))
-        x, y, z = cols
-        mx, my, mz = np.empty(self.m), np.empty(self.m), np.empty(self.m)
-        for rows, f in self.groups:
-            ax, ay, az = x[f[:, 0]], y[f[:, 0]], z[f[:, 0]]
-            sx = sy = sz = 0.0
-            bx, by, bz = x[f[:, 1]] - ax, y[f[:, 1]] - ay, z[f[:, 1]] - az
-            for i in range(2, f.shape[1]):  # the fan (a, i - 1, i) of every face of this arity at once
-                cx, cy, cz = x[f[:, i]] - ax, y[f[:, i]] - ay, z[f[:, i]] - az
-                sx = sx + (by * cz - bz * cy)
-                sy = sy + (bz * cx - bx * cz)
-                sz = sz + (bx * cy - by * cx)
-                bx, by, bz = cx, cy, cz
-            mx[rows], my[rows], mz[rows] = sx, sy, sz
-        return mx, my, mz
+        out = [np.empty(self.m) for _ in range(3)]
+        for rows, corners in self.groups:
+            a = [c[corners[0]] for c in cols]
+            b = [c[corners[1]] - p for c, p in zip(cols, a, strict=True)]
+            s = None
+            for i in range(2, len(corners)):  # the fan (a, i - 1, i) of every face of this arity at once
+                c = [col[corners[i]] - p for col, p in zip(cols, a, strict=True)]
+                m = (b[1] * c[2] - b[2] * c[1], b[2] * c[0] - b[0] * c[2], b[0] * c[1] - b[1] * c[0])
+                s = m if s is None else tuple(u + v for u, v in zip(s, m, strict=True))
+                b = c
+            for k in range(3):
+                out[k][rows] = s[k]
+        return out
 
     def measure(self, X, state):
-        mx, my, mz = self.area_vectors(X)
-        nx, ny, nz = self.n
-        dot = nx * mx + ny * my + nz * mz
-        cross = np.sqrt((ny * mz - nz * my) ** 2 + (nz * mx - nx * mz) ** 2 + (nx * my - ny * mx) ** 2)
-        ok = self.ok & ((mx != 0) | (my != 0) | (mz != 0))
-        if not ok.any():
+        kernel = self._kernel()
+        if kernel is not None:
+            f0, f1, f2 = self.groups[0][1]
+            side, dot = np.empty(self.m), np.empty(self.m)
+            kernel(np.ascontiguousarray(X, dtype=np.float64), f0, f1, f2, *self.n, side, dot)
+            nonzero = side >= 0
+        else:
+            mx, my, mz = self.area_vectors(X)
+            nx, ny, nz = self.n
+            dot = nx * mx
+            dot += ny * my
+            dot += nz * mz
+            mm = mx * mx
+            mm += my * my
+            mm += mz * mz
+            side = mm - dot * dot
+            np.maximum(side, 0.0, out=side)
+            np.sqrt(side, out=side)
+            nonzero = mm > 0
+        angle = np.arctan2(side, dot)
+        ok = nonzero if self.ok is None else self.ok & nonzero
+        count = int(np.count_nonzero(ok))
+        if not count:
             return math.inf, None
-        return float(np.degrees(np.arctan2(cross[ok], dot[ok]).mean())), None
+        total = float(angle.sum()) if count == len(angle) else float(angle[ok].sum())
+        return math.degrees(total / count), None
 
     def exact(self, X):
         from smoothcli.analysis.metrics import normal_error_deg

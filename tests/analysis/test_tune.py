@@ -229,6 +229,20 @@ def test_search_time_normal_error_matches_metrics(sphere_pair):
         assert ne.measure(moved, None)[0] == pytest.approx(expected, rel=1e-12)
 
 
+def test_compiled_normal_error_matches_the_numpy_form(sphere_pair):
+    pytest.importorskip("numba", reason="the compiled form needs the fast extra")
+    from smoothcli import kernels
+
+    C, N, F = sphere_pair
+    kernels.warm_up()  # tune loads the compiled kernels for a search that repays them
+    ne = NormalError(C, as_cells(F, len(C)))
+    assert ne._kernel() is not None
+    compiled = ne.measure(N, None)[0]
+    ne.triangles = False  # the numpy form
+    assert ne._kernel() is None and ne.measure(N, None)[0] == pytest.approx(compiled, rel=1e-12)
+    assert compiled == pytest.approx(metrics.normal_error_deg(C, F, N), rel=1e-12)
+
+
 def test_search_time_ev_is_an_upper_bound_exact_at_the_start(sphere_pair):
     C, N, F = sphere_pair
     ev = EV(C, as_cells(F, len(C)), N)
