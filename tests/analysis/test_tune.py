@@ -11,8 +11,9 @@ from conftest import grid, icosphere, noisy, torus
 
 from smoothcli import filters
 from smoothcli.analysis import metrics
-from smoothcli.analysis.tune import _Budget, _Data, _Problem, command_line, grid_search, tune
+from smoothcli.analysis.tune import command_line, grid_search, tune
 from smoothcli.analysis.tune_criteria import EV, GCV, RMS, NormalError, criterion, size_function
+from smoothcli.analysis.tune_search import Budget, Data, Problem
 from smoothcli.errors import ParameterError
 from smoothcli.filters import registry
 from smoothcli.filters.registry import FilterSpec, Parameter, SearchAxis
@@ -146,7 +147,7 @@ def test_deterministic_for_a_seed(sphere_pair):
 
 def problem(spec, V, F, crit, n_max, fixed=None, max_change=None):
     c = as_cells(F, len(V))
-    pr = _Problem(spec, fixed or {}, _Data(V, c, crit, max_change), _Budget(100, None), n_max, n_max, None)
+    pr = Problem(spec, fixed or {}, Data(V, c, crit, max_change), Budget(100, None), n_max, n_max)
     pr.share = 100
     return pr
 
