@@ -121,6 +121,40 @@ def apply_passes(W, x, coefficients, callback=None, every=1, backend=None):
     return out.reshape(x.shape) if x.ndim == 1 else out
 
 
+def iterate_passes(W, x, coefficients, passes_hint=400, backend=None):
+    """Yield the result after each group of ``coefficients`` passes, for ever (the caller stops).
+
+    The passes of ``apply_passes(W, x, coefficients * k)`` for k = 1, 2, ..., with the path and the
+    product chosen once (for about ``passes_hint`` passes in all) rather than at every group: a caller
+    that measures every iterate (``tune``) pays one group's passes and nothing more. Each yielded
+    array is new, so the caller may keep it; no thread outlives a group.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> W = sp.csr_matrix(np.array([[0, 0.5, 0.5], [0.5, 0, 0.5], [0.5, 0.5, 0]]))
+    >>> x = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
+    >>> steps = iterate_passes(W, x, [0.5, -0.53])
+    >>> first, second = next(steps), next(steps)
+    >>> np.allclose(second, apply_passes(W, x, [0.5, -0.53] * 2)) and not np.shares_memory(first, second)
+    True
+    """
+    _check_backend(backend)
+    coeffs = np.asarray(coefficients, dtype=np.float64).ravel()
+    src = _as_rows(np.asarray(x))
+    n, d = src.shape
+    _check_shape(W, n)
+    chosen = choose_path(W, d, max(int(passes_hint), len(coeffs)), backend)
+    path = Path(chosen.kind, chosen.blocks)  # no renumbering: it would be paid back and forth every group
+    product = None if path.kind == "numba" else _scipy_product(W)
+    while True:
+        if len(coeffs) == 0:
+            yield src.copy()
+            continue
+        src = _run(W, src, coeffs, None, 1, path, product)  # new buffers every group: safe to keep
+        yield src
+
+
 @dataclass(frozen=True)
 class Path:
     """How a run of passes executes: ``kind`` 'numba' (the compiled kernels), 'scipy' (scipy's CSR
@@ -208,10 +242,10 @@ def _bfs_reordered(W, X, blocks):
     return type(W)(new_indptr, new_indices, check=False), np.take(X, order, axis=0), rank
 
 
-def _run(W, X, coeffs, callback, every, path):
+def _run(W, X, coeffs, callback, every, path, product=None):
     with policy.Team(path.blocks if path.kind == "numba" else 1) as team:
         step = _numba_step(W, X, len(coeffs), team) if path.kind == "numba" else None
-        product, src, total = None, X, len(coeffs)
+        src, total = X, len(coeffs)
         for p, c in enumerate(coeffs):
             dst = None
             if step is not None:
