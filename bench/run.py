@@ -3,6 +3,7 @@
     make bench                      # the full run (installs the `bench` extra first), ~15 min on 2 cores
     python bench/run.py --quick     # fewer meshes and repeats, small process figures, ~2 min
     python bench/run.py --smoke     # a tiny mesh, seconds: checks that it runs and agrees with trimesh
+    python bench/run.py --big       # also one 10M-vertex mesh through every command (bench/scale.py, minutes)
 
 Prints one table and writes bench/results/latest.json (and bench/RESULTS.md for full runs).
 Benchmarks report; they never fail on a speed figure.
@@ -295,6 +296,9 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="+", choices=ALL_METHODS, help="methods to compare")
     ap.add_argument("--repeats", type=int, help="interleaved repeats per mesh")
     ap.add_argument("--no-process", action="store_true", help="skip the whole-process figures")
+    ap.add_argument("--big", action="store_true",
+                    help="also the single-mesh scale figures (bench/scale.py, 10M vertices: minutes)")
+    ap.add_argument("--vertices", type=float, default=1e7, help="vertex count of the --big mesh")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "latest.json"), help="JSON output")
     ap.add_argument("--markdown", help="write the results as markdown here (full runs: bench/RESULTS.md)")
     args = ap.parse_args(argv)
@@ -353,6 +357,9 @@ def main(argv=None):
                 result["process"]["memory"] = process.peak_memory(work, subdivisions=8 if args.quick else 9)
     result["metrics"] = __import__("metrics").figures(quick=args.quick or args.no_process, smoke=args.smoke)
     result["render"] = None if args.smoke else render_figures.figures(repeats=1 if args.quick else 3, log=log)
+    if args.big:
+        log("scale (one big mesh, every command)")
+        result["scale"] = __import__("scale").figures(int(args.vertices), log=log)
     result["load_after"] = round(os.getloadavg()[0], 2)
 
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
