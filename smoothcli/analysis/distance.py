@@ -17,15 +17,20 @@ ends once its k-th sample is that far, k growing (x4, up to every sample) until 
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
 from smoothcli.analysis.metric_keys import DEFAULT_SAMPLES
+from smoothcli.backend import policy
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.cells import as_cells
 from smoothcli.mesh.geometry import as_vertices as _as_V
 from smoothcli.mesh.geometry import bbox_diagonal, lumped_mass, triangle_areas
 
+# Triangles from which a search imports numba for its compiled refinement (about 0.3 s once, what
+# one search over a few thousand triangles costs); below, only when numba is already loaded.
+COMPILED_FROM = 20_000
 _PAIRS = 1 << 18  # (point, primitive) pairs handled at once: bounds the temporaries
 _K0 = 8  # nearest samples asked for first
 _PILOT = 1024  # points of the trial that chooses the first k for a big search
@@ -242,6 +247,7 @@ class ShapeIndex:
         if not len(tri) and not len(seg):
             raise ParameterError("cannot measure distances to a shape with no vertices")
         self.groups = []
+        self.compiled = None  # the compiled refinement: not chosen yet (see _kernel)
         if len(tri):
             group = {"kind": "triangle", "n": len(tri), "a": V[tri[:, 0]], "e0": e0, "e1": e1,
                      "g00": g00, "g01": g01, "g11": g11, "dist2": _triangle_dist2}
@@ -262,7 +268,7 @@ class ShapeIndex:
         for g in self.groups:  # from here on, one contiguous array per axis (see _triangle_dist2)
             for key in ("a", "e0", "e1", "normal"):
                 if key in g:
-                    g[key] = [np.ascontiguousarray(g[key][:, j]) for j in range(self.dim)]
+                    g[key] = tuple(np.ascontiguousarray(g[key][:, j]) for j in range(self.dim))
 
     def _covering_trees(self, V, cKDTree):
         """One cKDTree per band of sample radii (factor 2 apart), largest first."""
@@ -422,10 +428,31 @@ class ShapeIndex:
         more = dk[:, -1] - t["rmax"] < np.sqrt(trial)
         return 4 * _K0 if np.mean(more) > 0.5 else _K0
 
+    def _kernel(self, g):
+        """The compiled refinement for 3D triangles (numba), or None: the numpy form. Taken when
+        numba is already loaded in the process, or the shape is big enough to repay importing it."""
+        if g["kind"] != "triangle" or self.dim != 3 or self.compiled is False:
+            return None
+        if self.compiled is None:
+            self.compiled = False
+            if policy.mode() != "scipy" and policy.numba_available() and (
+                    "numba" in sys.modules or g["n"] >= COMPILED_FROM):
+                try:
+                    from smoothcli.analysis._distance_numba import measure_triangles
+                except Exception:  # a broken numba install: the numpy form
+                    return None
+                self.compiled = measure_triangles
+        return self.compiled or None
+
     def _measure(self, t, g, P, idx, dk, ik, best2, arg):
         """Exact distances from ``P[idx]`` to the primitives of the samples ``ik`` (``dk`` their
         distances, inf to skip) that could beat ``best2`` (a piece lies within its radius of its
         sample), into ``best2`` and ``arg``."""
+        kernel = self._kernel(g)
+        if kernel is not None:
+            kernel(P, idx, dk, ik, t["radius"], t["owner"], g["a"], g["e0"], g["e1"], g["g00"], g["g01"],
+                   g["g11"], g["normal"], best2, arg, int(self.offsets[t["group"]]))
+            return
         need = dk - t["radius"][ik] < np.sqrt(best2[idx])[:, None]
         row, col = np.nonzero(need)
         if not row.size:

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_FACE_BLOCK = 1 << 18  # faces measured at once (their corners: 18 MB for triangles in 3D)
+
 
 def _boundary_loops(polygons, n):
     """Number of boundary loops, pinches split through the face fans (see the module docs).
@@ -76,15 +78,19 @@ def _face_areas(V, polygons):
     from smoothcli.mesh.geometry import cross_norm, degenerate
 
     count, areas = 0, []
-    for p in polygons:
-        P = V[p]  # (m, k, d) corners, gathered once
-        side = np.roll(P, -1, axis=1) - P
-        sides2 = np.einsum("mkd,mkd->m", side, side)
-        double_area = np.zeros(len(p))
-        for i in range(1, p.shape[1] - 1):  # fan triangles (c0, ci, ci+1): a loop over corners, not faces
-            double_area += cross_norm(P[:, i] - P[:, 0], P[:, i + 1] - P[:, 0])
-        count += int(degenerate(double_area, sides2).sum())
-        areas.append(0.5 * double_area)
+    for polys in polygons:
+        out = np.empty(len(polys))
+        for lo in range(0, len(polys), _FACE_BLOCK):  # in blocks: the corners of 20M faces are GBs
+            p = polys[lo:lo + _FACE_BLOCK]
+            P = V[p]  # (m, k, d) corners, gathered once
+            side = np.roll(P, -1, axis=1) - P
+            sides2 = np.einsum("mkd,mkd->m", side, side)
+            double_area = np.zeros(len(p))
+            for i in range(1, p.shape[1] - 1):  # fan triangles (c0, ci, ci+1): a loop over corners
+                double_area += cross_norm(P[:, i] - P[:, 0], P[:, i + 1] - P[:, 0])
+            count += int(degenerate(double_area, sides2).sum())
+            out[lo:lo + len(p)] = 0.5 * double_area
+        areas.append(out)
     return (np.concatenate(areas) if areas else np.zeros(0)), count
 
 
@@ -178,8 +184,12 @@ def describe(shape) -> dict:
 
 def _consistently_oriented(polygons, n):
     """True when no directed side is used twice (neighbouring faces traverse shared sides oppositely)."""
-    a = np.concatenate([p.ravel() for p in polygons])
-    b = np.concatenate([np.roll(p, -1, axis=1).ravel() for p in polygons])
-    keep = a != b
-    _, counts = np.unique(a[keep] * n + b[keep], return_counts=True)
-    return bool(np.all(counts == 1))
+    keys = []
+    for p in polygons:
+        nxt = np.roll(p, -1, axis=1)
+        k = p.astype(np.int64) * n + nxt
+        keys.append(k[p != nxt])  # a repeated corner is no side
+        del nxt, k
+    keys = keys[0] if len(keys) == 1 else np.concatenate(keys) if keys else np.zeros(0, np.int64)
+    keys.sort()
+    return bool(not len(keys) or np.all(keys[1:] != keys[:-1]))

@@ -79,14 +79,22 @@ class Cells:
     @cached_property
     def _face_edges(self):
         # Every polygon side as an undirected pair (i < j), one row per side, with multiplicity.
-        parts = [np.stack([p, np.roll(p, -1, axis=1)], axis=2).reshape(-1, 2) for p in self.polygons]
-        sides = np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
-        sides = np.sort(sides, axis=1)
-        sides = sides[sides[:, 0] != sides[:, 1]]  # a repeated corner is no edge
-        if not len(sides):
-            return sides, np.zeros(0, dtype=np.int64)
-        keys = sides[:, 0] * self.n_vertices + sides[:, 1]
+        # Built as one int64 key per side (lo * n + hi), with no (sides, 2) temporaries: at 20M
+        # faces those cost several hundred bytes per vertex.
+        n, parts = self.n_vertices, []
+        for p in self.polygons:
+            nxt = np.roll(p, -1, axis=1)
+            lo = np.minimum(p, nxt).astype(np.int64)
+            hi = np.maximum(p, nxt, out=nxt)
+            keys = lo * n + hi
+            parts.append(keys[lo != hi])  # a repeated corner is no edge
+            del lo, hi, nxt, keys
+        keys = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        del parts
+        if not len(keys):
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
         uniq, counts = np.unique(keys, return_counts=True)
+        del keys
         edges = np.stack([uniq // self.n_vertices, uniq % self.n_vertices], axis=1)
         return edges, counts
 
