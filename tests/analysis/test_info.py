@@ -209,3 +209,21 @@ def test_real_meshes_agree_with_trimesh(path):
     comps = trimesh.graph.connected_components(m.edges, nodes=used)
     assert d["components"] == len(comps)
     assert d["unreferenced_vertices"] == len(m.vertices) - len(used)
+
+
+def test_face_areas_in_blocks_give_the_same_figures(monkeypatch):
+    """Face areas are measured in blocks of faces (a 20M-face mesh never holds every corner at once):
+    blocks of 7 faces, which split triangles and quads mid-way, give exactly the figures of one block."""
+    import smoothcli.analysis.info as info
+
+    m = trimesh.creation.icosphere(subdivisions=2)
+    V = m.vertices.copy()
+    V[::5] *= 1.1
+    F = m.faces.copy()
+    F[3] = [F[3][0], F[3][0], F[3][1]]  # a degenerate face, so that the count is exercised
+    quads = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]])
+    shape = Shape(V, [*F.tolist(), *quads.tolist()])
+    whole = describe(shape)
+    monkeypatch.setattr(info, "_FACE_BLOCK", 7)
+    assert describe(shape) == whole
+    assert whole["degenerate_faces"] >= 1 and whole["faces"] == len(F) + 3
