@@ -21,6 +21,7 @@ from smoothcli.errors import ParameterError
 from smoothcli.mesh.cells import Cells, as_cells
 
 DEGENERATE_REL = 1e-12  # double area at most this x the sum of squared sides: a degenerate triangle
+_BLOCK = 1 << 18  # rows gathered at once by the per-element measures: big meshes never hold every corner
 
 
 def as_vertices(V) -> np.ndarray:
@@ -120,8 +121,11 @@ def signed_volume(V, triangles) -> float:
     """
     V = np.asarray(V, dtype=np.float64)
     t = np.asarray(triangles)
-    a, b, c = V[t[:, 0]], V[t[:, 1]], V[t[:, 2]]
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    terms = np.empty(len(t))  # each triangle's term computed in blocks, then one sum as before
+    for lo in range(0, len(t), _BLOCK):
+        s = t[lo:lo + _BLOCK]
+        terms[lo:lo + len(s)] = np.einsum("ij,ij->i", V[s[:, 0]], np.cross(V[s[:, 1]], V[s[:, 2]]))
+    return float(terms.sum() / 6.0)
 
 
 def edge_lengths(V, edges) -> np.ndarray:
@@ -134,7 +138,11 @@ def edge_lengths(V, edges) -> np.ndarray:
     """
     V = np.asarray(V, dtype=np.float64)
     e = np.asarray(edges).reshape(-1, 2)
-    return np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
+    out = np.empty(len(e))
+    for lo in range(0, len(e), _BLOCK):
+        s = e[lo:lo + _BLOCK]
+        out[lo:lo + len(s)] = np.linalg.norm(V[s[:, 1]] - V[s[:, 0]], axis=1)
+    return out
 
 
 def curve_length(V, segments) -> float:
