@@ -10,7 +10,7 @@ BIN     = $(VENV)/bin
 $(BIN)/smoothcli: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,fast,plot,render]'
+	$(BIN)/python -m pip install -q -e '.[test,fast,plot,render,dask]'
 	$(BIN)/python -m compileall -q smoothcli  # start-up reads bytecode even where writing it is disabled
 	@touch $@
 

@@ -6,7 +6,7 @@ Decorators
     The ``SOURCE... DEST`` arguments (``-`` is standard input or output).
 ``batch_options``
     ``-f/--format``, ``--glob``, ``--jobs``, ``--skip-existing``, ``--fail-fast``, ``-q/--quiet``,
-    ``--debug``, ``--report FILE``. The command receives them as keyword arguments; turn them into a
+    ``--debug``, ``--report FILE``, ``--executor``, ``--scheduler``, ``--shared-fs``. The command receives them as keyword arguments; turn them into a
     :class:`smoothcli.cli.batch.BatchOptions` with ``BatchOptions.pop_from(kwargs, command=...)``.
 ``filter_option(parameter)``
     The click option of one :class:`smoothcli.filters.registry.Parameter` (the smoothing commands'
@@ -149,6 +149,15 @@ batch_options = _compose(
     _batch("--skip-existing", is_flag=True,
            help="Leave outputs that already exist untouched (resume an interrupted batch)."),
     _batch("--fail-fast", is_flag=True, help="Stop at the first file that fails."),
+    _batch("--executor", metavar="local|dask", default="local", show_default=True,
+           help="Where the files are processed: this machine (--jobs), or a Dask cluster (--scheduler, "
+                "else a local one of --jobs workers; needs pip install 'smoothcli[dask]')."),
+    _batch("--scheduler", metavar="tcp://HOST:PORT", default=None,
+           help="The Dask scheduler of --executor dask (default: $SMOOTHCLI_SCHEDULER, else Dask's "
+                "configuration, else a cluster on this machine for the run)."),
+    _batch("--shared-fs", is_flag=True,
+           help="--executor dask: the workers read and write the paths themselves (every worker sees "
+                "the same filesystem) instead of receiving and returning the files' bytes."),
 )
 
 

@@ -39,6 +39,7 @@ from smoothcli.cli.options import default_jobs
 # name -> "module:factory" (or the factory itself, see register_executor)
 EXECUTORS: dict = {
     "local": "smoothcli.cli.batch.executors:local_executor",
+    "dask": "smoothcli.cli.batch.dask_executor:dask_executor",
 }
 
 
@@ -71,7 +72,7 @@ def make_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> E
     >>> make_executor(BatchOptions(executor="carrier-pigeon"), 5, NO_SIGNALS)
     Traceback (most recent call last):
     ...
-    smoothcli.cli.batch.tasks.UsageProblem: unknown executor 'carrier-pigeon' (known: local)
+    smoothcli.cli.batch.tasks.UsageProblem: unknown executor 'carrier-pigeon' (known: local, dask)
     """
     factory = EXECUTORS.get(opts.executor)
     if factory is None:
@@ -123,6 +124,8 @@ def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> 
     >>> type(pool).__name__, pool.n_workers
     ('ProcessPool', 3)
     """
+    if opts.scheduler or opts.shared_fs:
+        raise UsageProblem(f"{'--scheduler' if opts.scheduler else '--shared-fs'} needs --executor dask")
     jobs = opts.jobs or default_jobs()
     if n_tasks == 1:
         return SerialExecutor(signals, threads=jobs, callback=callback)

@@ -49,6 +49,45 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
             write_shape(shape, task.output)
 
 
+def read_bytes(task: Task) -> bytes:
+    """All bytes of ``task.source`` (a regular file, or stdin), for a worker that cannot read it;
+    the same one-line errors as reading the shape (missing, a directory, unreadable).
+
+    Examples
+    --------
+    >>> read_bytes(Task(0, "/nonexistent/a.ply", "o.ply"))
+    Traceback (most recent call last):
+    ...
+    smoothcli.errors.InputError: /nonexistent/a.ply: no such file
+    """
+    from smoothcli.io.sources import read_path, stat_path
+
+    if task.source == STDIO:
+        return sys.stdin.buffer.read()
+    return read_path(task.source, stat_path(task.source, format_given=False), None)
+
+
+def write_bytes(task: Task, data: bytes, guard=NO_SIGNALS) -> None:
+    """Write ``data`` (the bytes :func:`encode` gave) to ``task.output`` as :func:`write_output`
+    writes a shape: atomically, creating its folder, or to stdout; the same one-line errors."""
+    from smoothcli.io import atomic_write
+    from smoothcli.io.sources import os_problem
+
+    with guard.writing():
+        if task.output == STDIO:
+            sys.stdout.buffer.write(data)
+            sys.stdout.buffer.flush()
+            return
+        parent = os.path.dirname(task.output)
+        try:
+            if parent:
+                os.makedirs(parent, exist_ok=True)
+            with atomic_write(task.output) as f:
+                f.write(data)
+        except OSError as e:
+            raise InputError(task.output, os_problem(e, task.output, writing=True)) from None
+
+
 def decode(task: Task, data: bytes):
     """The shape in ``data``, the bytes of ``task.source`` (read elsewhere); errors name the source."""
     from smoothcli.io import format_of, read_shape

@@ -113,6 +113,9 @@ def _run(sources, dest, job, signals):
     try:
         if executor is not None:
             executor.run(todo, job, collect)
+    except UsageProblem as e:  # the executor could not start (a cluster out of reach): nothing written
+        err_line(f"{opts.prog}: {e}")
+        return ExitCode.USAGE
     finally:
         bar.close()
         progress.close()

@@ -13,7 +13,8 @@ STDIO = "-"  # standard input as a SOURCE, standard output as DEST
 # Result.status
 OK, SKIPPED, FAILED, USAGE = "ok", "skipped", "failed", "usage"
 # The keyword arguments of a click command that are batch options (see options.batch_options)
-BATCH_KEYS = ("format", "glob", "jobs", "skip_existing", "fail_fast", "quiet", "debug", "report", "executor")
+BATCH_KEYS = ("format", "glob", "jobs", "skip_existing", "fail_fast", "quiet", "debug", "report", "executor",
+              "scheduler", "shared_fs")
 
 
 class UsageProblem(SmoothcliError):
@@ -25,7 +26,8 @@ class BatchOptions:
     """The batch options of a command (see ``options.batch_options``).
 
     ``executor`` names the executor in :data:`smoothcli.cli.batch.executors.EXECUTORS` that runs the
-    tasks (``"local"``: in this process, or a pool of ``jobs`` worker processes).
+    tasks (``"local"``: in this process, or a pool of ``jobs`` worker processes; ``"dask"``: a Dask
+    cluster at ``scheduler``, whose workers read and write the files themselves with ``shared_fs``).
     """
 
     format: str | None = None
@@ -38,6 +40,8 @@ class BatchOptions:
     report: str | None = None
     command: str = ""
     executor: str = "local"
+    scheduler: str | None = None
+    shared_fs: bool = False
 
     @classmethod
     def pop_from(cls, kwargs: dict, command: str = "") -> "BatchOptions":
