@@ -6,8 +6,9 @@ Decorators
     The ``SOURCE... DEST`` arguments (``-`` is standard input or output).
 ``batch_options``
     ``-f/--format``, ``--glob``, ``--jobs``, ``--skip-existing``, ``--fail-fast``, ``-q/--quiet``,
-    ``--debug``, ``--report FILE``, ``--executor``, ``--scheduler``, ``--shared-fs``. The command receives them as keyword arguments; turn them into a
-    :class:`smoothcli.cli.batch.BatchOptions` with ``BatchOptions.pop_from(kwargs, command=...)``.
+    ``--debug``, ``--report FILE``, ``--executor``, ``--scheduler``, ``--shared-fs``. The command receives
+    them as keyword arguments; turn them into a :class:`smoothcli.cli.batch.BatchOptions` with
+    ``BatchOptions.pop_from(kwargs, command=...)``.
 ``filter_option(parameter)``
     The click option of one :class:`smoothcli.filters.registry.Parameter` (the smoothing commands'
     options are generated from their filter's spec).
