@@ -72,6 +72,16 @@ def scheduler_address(opts: BatchOptions) -> str | None:
     return dask.config.get("scheduler-address", None) or None
 
 
+def check_address(address: str) -> None:
+    """Raise ValueError for a scheduler address Dask cannot parse (before a Client is made of it: a
+    half-made Client takes 20 s to give up on it)."""
+    from distributed.comm import get_address_host_port, parse_address
+
+    protocol, _ = parse_address(address)
+    if protocol in ("tcp", "tls"):
+        get_address_host_port(address)
+
+
 def run_on_worker(job, task, data):
     """What a worker runs for one task: ``(Result, output bytes or None)``; with ``data`` None
     (``--shared-fs``) the worker reads and writes the paths itself and returns no bytes."""
@@ -132,7 +142,10 @@ class DaskExecutor:
                 cluster = distributed.LocalCluster(
                     n_workers=self.n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                     scheduler_port=0, dashboard_address=None,
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes: loopback, any port
                     silence_logs=logging.DEBUG if self.debug else logging.CRITICAL)
+            else:
+                check_address(self.address)
             client = distributed.Client(cluster if cluster is not None else self.address,
                                         timeout=CONNECT_TIMEOUT, set_as_default=False)
         except (KeyboardInterrupt, SystemExit):
@@ -144,8 +157,13 @@ class DaskExecutor:
             if cluster is not None:
                 with contextlib.suppress(Exception):
                     cluster.close()
-            where = f"the Dask scheduler at {self.address}" if self.address else "a local Dask cluster"
-            raise SchedulerUnreachable(f"cannot reach {where}: {one_line(e)}") from None
+            if self.address is None:
+                problem = f"cannot start a local Dask cluster: {one_line(e)}"
+            elif isinstance(e, OSError):  # refused or silent: distributed retries until the timeout
+                problem = f"cannot reach the Dask scheduler at {self.address} within {CONNECT_TIMEOUT:g} s"
+            else:
+                problem = f"cannot use the Dask scheduler address {self.address!r}: {one_line(e)}"
+            raise SchedulerUnreachable(problem) from None
         try:
             yield client
         finally:
