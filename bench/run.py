@@ -21,6 +21,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
+import dask_batch  # noqa: E402
 import kernel as kernel_figures  # noqa: E402
 import lowpass  # noqa: E402
 import meshes  # noqa: E402
@@ -233,6 +234,8 @@ def summary_lines(result):
             f"--jobs 2 {fmt_t(s['jobs2_s'])} ({s['jobs2_speedup']:.2f}x), {s['files']} invocations "
             f"{fmt_t(s['separate_s'])} ({s['batch_speedup']:.1f}x)"
         )
+    for r in (p.get("dask") or {}).get("sizes", []):
+        out.append(dask_batch.summary_line(r))
     if "memory" in p:
         s = p["memory"]
         out.append(
@@ -351,6 +354,8 @@ def main(argv=None):
                 result["process"]["batch"] = process.batch(work, files=20 if args.quick else 200)
                 log("peak memory")
                 result["process"]["memory"] = process.peak_memory(work, subdivisions=8 if args.quick else 9)
+                log("dask executor against --jobs 2")
+                result["process"]["dask"] = dask_batch.figures(work, quick=args.quick, log=log)
     result["metrics"] = __import__("metrics").figures(quick=args.quick or args.no_process, smoke=args.smoke)
     result["render"] = None if args.smoke else render_figures.figures(repeats=1 if args.quick else 3, log=log)
     result["load_after"] = round(os.getloadavg()[0], 2)
