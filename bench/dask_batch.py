@@ -1,7 +1,7 @@
 """Folder throughput of `--executor dask` against the local pool, and Dask's overhead per task.
 
-    python bench/dask_batch.py           # 60 small and 8 large files, 3 interleaved repeats (~3 min, 2 cores)
-    python bench/dask_batch.py --quick   # 20 small and 4 large files, one repeat
+    python bench/dask_batch.py           # 60 small and 10 large files, 3 interleaved repeats (~3 min, 2 cores)
+    python bench/dask_batch.py --quick   # 20 small and 6 large files, one repeat
 
 (Named dask_batch, not dask: bench/ is on sys.path of the bench, and a bench/dask.py would shadow the
 dask package that distributed imports.)
@@ -10,9 +10,11 @@ For small (icosphere 4: 2,562 vertices) and large (icosphere 7: 163,842 vertices
 files, one folder each: `smoothcli taubin DIR OUT -q` as a fresh process with `--jobs 2` (the local
 pool) and with `--executor dask --scheduler ADDR` on a warm 2-worker LocalCluster (one thread each,
 started here once, its workers warmed by one run first), and once with `--executor dask --jobs 2`
-alone (the run starts and stops its own LocalCluster). The overhead per task is the extra wall time
-of the Dask run over the local one, per file and per worker: (t_dask - t_local) x 2 / files, in ms;
-the compute time per file is t_local x 2 / files. Benchmarks report; they never fail on a speed figure.
+alone (the run starts and stops its own LocalCluster). The fixed cost of a Dask run (importing
+distributed in the client, connecting, closing) is the extra wall time of the Dask run over the local
+one on a folder of 2 small files (one per worker); the overhead per task is the rest of the extra time,
+per file and per worker: ((t_dask - t_local) - fixed) x 2 / (files - 2), in ms; the compute time per
+file is t_local x 2 / files. Benchmarks report; they never fail on a speed figure.
 """
 import argparse
 import json
@@ -27,6 +29,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
 from meshes import add_noise, icosphere, write_ply64  # noqa: E402
+
+from smoothcli.cli.batch.dask_executor import local_cluster  # noqa: E402
 
 SIZES = {"small": 4, "large": 7}  # icosphere subdivisions: 2,562 and 163,842 vertices
 WORKERS = 2
@@ -64,20 +68,17 @@ def _same_tree(a, b):
 def figures(work, quick=False, log=lambda s: None):
     """The figures as a dict (None when distributed is not installed)."""
     try:
-        import logging
-
-        from distributed import LocalCluster
+        import distributed
     except ImportError:
         log("dask: distributed not installed (pip install 'smoothcli[dask]'): skipped")
         return None
-    counts = {"small": 20, "large": 4} if quick else {"small": 60, "large": 8}
+    counts = {"small": 20, "large": 6} if quick else {"small": 60, "large": 10}
     repeats = 1 if quick else 3
     out = {"workers": WORKERS, "load_before": round(os.getloadavg()[0], 2), "sizes": []}
-    cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           scheduler_port=0, dashboard_address=None,
-                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.CRITICAL)
+    cluster = local_cluster(distributed, WORKERS)  # the cluster --executor dask starts for itself
     try:
         address = cluster.scheduler_address
+        fixed = None
         for name, sub in SIZES.items():
             files = counts[name]
             folder, n_vertices = _folder(work, name, sub, files)
@@ -86,6 +87,15 @@ def figures(work, quick=False, log=lambda s: None):
             dask = [_exe(), "taubin", folder, o_dask, "--executor", "dask", "--scheduler", address, "-q"]
             cold = [_exe(), "taubin", folder, o_cold, "--executor", "dask", "--jobs", str(WORKERS), "-q"]
             _wall(dask)  # warms the workers (imports, the compiled kernel's cache)
+            if fixed is None:  # 2 files, one task per worker: what a Dask run costs besides its tasks
+                two, _ = _folder(work, "two", sub, WORKERS)
+                t2_local, t2_dask = [], []
+                for _ in range(repeats):
+                    t2_local.append(_wall([_exe(), "taubin", two, os.path.join(work, "two_l"), "-q", "--jobs",
+                                           str(WORKERS)]))
+                    t2_dask.append(_wall([_exe(), "taubin", two, os.path.join(work, "two_d"), "-q", "--executor",
+                                          "dask", "--scheduler", address]))
+                fixed = out["fixed_s"] = statistics.median(t2_dask) - statistics.median(t2_local)
             t_local, t_dask = [], []
             for _ in range(repeats):
                 for o in (o_local, o_dask):
@@ -100,7 +110,8 @@ def figures(work, quick=False, log=lambda s: None):
                    "local_jobs2_s": tl, "dask_warm_cluster_s": td, "dask_own_cluster_s": t_cold,
                    "ratio_warm": td / tl, "ratio_own_cluster": t_cold / tl,
                    "compute_ms_per_file": tl * WORKERS / files * 1e3,
-                   "overhead_ms_per_task": (td - tl) * WORKERS / files * 1e3,
+                   "fixed_s": fixed,
+                   "overhead_ms_per_task": ((td - tl) - fixed) * WORKERS / (files - WORKERS) * 1e3,
                    "same_bytes": _same_tree(o_local, o_dask) and _same_tree(o_local, o_cold)}
             row["overhead_share"] = row["overhead_ms_per_task"] / row["compute_ms_per_file"]
             out["sizes"].append(row)
@@ -115,7 +126,8 @@ def summary_line(r):
     return (f"dask, {r['files']} files of {r['vertices']} vertices: local --jobs 2 {r['local_jobs2_s']:.2f} s, "
             f"dask on a warm 2-worker LocalCluster {r['dask_warm_cluster_s']:.2f} s ({r['ratio_warm']:.2f}x), "
             f"with its own cluster {r['dask_own_cluster_s']:.2f} s ({r['ratio_own_cluster']:.2f}x); "
-            f"overhead {r['overhead_ms_per_task']:.0f} ms/task against {r['compute_ms_per_file']:.0f} ms of "
+            f"fixed cost {r['fixed_s']:.2f} s, overhead {r['overhead_ms_per_task']:.0f} ms/task against "
+            f"{r['compute_ms_per_file']:.0f} ms of "
             f"work per file ({100 * r['overhead_share']:.0f}%); same bytes: {r['same_bytes']}")
 
 

@@ -72,6 +72,21 @@ def scheduler_address(opts: BatchOptions) -> str | None:
     return dask.config.get("scheduler-address", None) or None
 
 
+def local_cluster(distributed, n_workers: int, debug: bool = False):
+    """A LocalCluster of ``n_workers`` single-thread worker processes on the loopback, no dashboard.
+
+    Its nannies start the workers without Dask's ``MALLOC_TRIM_THRESHOLD_``: setting it at all turns
+    off glibc's adaptive mmap threshold, so that every large array is mapped and unmapped afresh, and
+    smoothing a 160k-vertex mesh took 2x as long on such a worker (bench/dask_batch.py)."""
+    import dask.config
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        return distributed.LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
+            dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes
+            silence_logs=logging.DEBUG if debug else logging.CRITICAL)
+
+
 def check_address(address: str) -> None:
     """Raise ValueError for a scheduler address Dask cannot parse (before a Client is made of it: a
     half-made Client takes 20 s to give up on it)."""
@@ -139,11 +154,7 @@ class DaskExecutor:
         cluster = None
         try:
             if self.address is None:
-                cluster = distributed.LocalCluster(
-                    n_workers=self.n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    scheduler_port=0, dashboard_address=None,
-                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes: loopback, any port
-                    silence_logs=logging.DEBUG if self.debug else logging.CRITICAL)
+                cluster = local_cluster(distributed, self.n_workers, self.debug)
             else:
                 check_address(self.address)
             client = distributed.Client(cluster if cluster is not None else self.address,

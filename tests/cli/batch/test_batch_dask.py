@@ -52,13 +52,11 @@ def cluster():
     """A LocalCluster of two worker processes on 127.0.0.1, shared by the module's tests."""
     if not HAVE_DISTRIBUTED:
         pytest.skip("the dask extra (distributed) is not installed")
-    import logging
+    import distributed
 
-    from distributed import LocalCluster
+    from smoothcli.cli.batch.dask_executor import local_cluster
 
-    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
-                     dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                     silence_logs=logging.CRITICAL)
+    c = local_cluster(distributed, 2)
     yield c.scheduler_address
     c.close()
 
