@@ -9,6 +9,7 @@ API for command authors
     @click.command()
     @sources_dest                      # SOURCE... DEST
     @batch_options                     # -f --glob --jobs --skip-existing --fail-fast -q --debug --report
+                                       # --executor --scheduler --shared-fs
     @click.option("--sigma", ...)
     def noise(sources, dest, sigma, **kw):
         opts = BatchOptions.pop_from(kw, command="noise")   # takes the batch options out of kw
@@ -40,6 +41,7 @@ Modules
 ``process``    one task: read, transform, write atomically, its Result (``Job``)
 ``executors``  the Executor interface and its registry (``--executor NAME``); the serial executor
 ``pool``       the local process pool (``--jobs N``)
+``dask_executor``  ``--executor dask``: the tasks on a Dask cluster (imported only when chosen)
 ``signals``    Ctrl-C / SIGTERM: exit 130 / 143 with no partial or temporary file (``StopSignals``)
 ``report``     the ``--report`` JSON
 ``progress``   the progress bar on stderr

@@ -18,7 +18,8 @@ A factory is called as ``factory(opts, n_tasks, signals, callback=None)``: the b
 and whatever the executor reads from them), the number of tasks it will get, the run's StopSignals,
 and a per-iteration ``callback(i, n)`` for a single task (a progress bar; None when there is none).
 The registry holds factories as ``"module:attribute"`` so that naming one imports nothing until it is
-used (a local run never imports a cluster client).
+used (a local run never imports a cluster client): ``local`` (below) and ``dask``
+(:mod:`smoothcli.cli.batch.dask_executor`).
 
 Where the work runs: the local executors call ``job.run(task, signals, callback)`` (read, transform,
 write). An executor whose workers do not see the client's files reads each source's bytes in the

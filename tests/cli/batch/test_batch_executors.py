@@ -100,7 +100,7 @@ def test_factories_named_by_module_and_attribute(folder, tmp_path):
 def test_an_unknown_executor_is_a_usage_error_before_any_work(folder, tmp_path, capsys):
     opts = BatchOptions(executor="carrier-pigeon")
     assert run_batch([str(folder)], str(tmp_path / "o"), smooth_shape, PARAMS, opts) == 2
-    assert capsys.readouterr().err == "Error: unknown executor 'carrier-pigeon' (known: local)\n"
+    assert capsys.readouterr().err == "Error: unknown executor 'carrier-pigeon' (known: local, dask)\n"
     assert not (tmp_path / "o").exists()
     with pytest.raises(UsageProblem):
         make_executor(opts, 1, NO_SIGNALS)
