@@ -9,6 +9,8 @@ Decorators
     ``--debug``, ``--report FILE``, ``--executor``, ``--scheduler``, ``--shared-fs``. The command receives
     them as keyword arguments; turn them into a :class:`smoothcli.cli.batch.BatchOptions` with
     ``BatchOptions.pop_from(kwargs, command=...)``.
+``executor_options``
+    ``--executor`` and ``--scheduler`` alone (part of ``batch_options``; ``metrics`` takes them too).
 ``filter_option(parameter)``
     The click option of one :class:`smoothcli.filters.registry.Parameter` (the smoothing commands'
     options are generated from their filter's spec).
@@ -132,6 +134,17 @@ def _batch(*names, **kw):
     return click.option(*names, cls=GroupedOption, group=BATCH_GROUP, **kw)
 
 
+# --executor and --scheduler: where the files of a command are processed (the batch commands, and
+# `metrics` over folders)
+executor_options = _compose(
+    _batch("--executor", metavar="local|dask", default="local", show_default=True,
+           help="Where the files are processed: this machine (--jobs), or a Dask cluster (--scheduler, "
+                "else a local one of --jobs workers; needs pip install 'smoothcli[dask]')."),
+    _batch("--scheduler", metavar="tcp://HOST:PORT", default=None,
+           help="The Dask scheduler of --executor dask (default: $SMOOTHCLI_SCHEDULER, else Dask's "
+                "configuration, else a cluster on this machine for the run)."),
+)
+
 batch_options = _compose(
     _io("-f", "--format", "format", metavar="FMT", default=None, callback=check_format,
         help=f"Format at '-' (stdin/stdout): {', '.join(FORMATS)}. Required to read stdin; "
@@ -150,12 +163,7 @@ batch_options = _compose(
     _batch("--skip-existing", is_flag=True,
            help="Leave outputs that already exist untouched (resume an interrupted batch)."),
     _batch("--fail-fast", is_flag=True, help="Stop at the first file that fails."),
-    _batch("--executor", metavar="local|dask", default="local", show_default=True,
-           help="Where the files are processed: this machine (--jobs), or a Dask cluster (--scheduler, "
-                "else a local one of --jobs workers; needs pip install 'smoothcli[dask]')."),
-    _batch("--scheduler", metavar="tcp://HOST:PORT", default=None,
-           help="The Dask scheduler of --executor dask (default: $SMOOTHCLI_SCHEDULER, else Dask's "
-                "configuration, else a cluster on this machine for the run)."),
+    executor_options,
     _batch("--shared-fs", is_flag=True,
            help="--executor dask: the workers read and write the paths themselves (every worker sees "
                 "the same filesystem) instead of receiving and returning the files' bytes."),

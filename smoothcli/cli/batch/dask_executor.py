@@ -223,6 +223,41 @@ class DaskExecutor:
         if running:  # --fail-fast
             client.cancel(list(running), force=True)
 
+    def map_ordered(self, fn, items, arguments):
+        """``fn(*arguments(item))`` on the cluster for every item, yielding ``(item, outcome)`` in the
+        items' order: ``outcome`` is what ``fn`` returned, or the exception (not raised) that
+        ``arguments(item)`` raised here (a file that cannot be read) or the cluster gave (it gave up on
+        the task). ``arguments`` is called as each task is submitted, a few per worker ahead of the
+        results. Closing the generator (or Ctrl-C) cancels what is still outstanding."""
+        from collections import deque
+
+        with quiet_logs(self.debug), self.client() as client:
+            window = IN_FLIGHT_PER_WORKER * max(1, self._workers(client))
+            queue = deque()  # (item, future or exception)
+            items = iter(items)
+            try:
+                while True:
+                    for item in items:
+                        try:
+                            queue.append((item, client.submit(fn, *arguments(item), pure=False, retries=RETRIES)))
+                        except Exception as e:
+                            queue.append((item, e))
+                        if len(queue) >= window:
+                            break
+                    if not queue:
+                        return
+                    item, future = queue.popleft()
+                    if isinstance(future, Exception):
+                        yield item, future
+                        continue
+                    try:
+                        outcome = future.result()
+                    except Exception as e:
+                        outcome = e
+                    yield item, outcome
+            finally:
+                client.cancel([f for _, f in queue if not isinstance(f, Exception)], force=True)
+
     def _workers(self, client) -> int:
         try:
             return len(client.scheduler_info(n_workers=-1).get("workers", {})) or self.n_workers

@@ -14,7 +14,7 @@ import sys
 import click
 
 from smoothcli.analysis.metric_keys import DEFAULT_SAMPLES, KEYS
-from smoothcli.cli.options import FORMATS, check_format
+from smoothcli.cli.options import FORMATS, check_format, executor_options
 from smoothcli.cli.output import ExitCode, fmt, one_line
 
 # The people's table when several candidates share it and --only is not given: one size ratio (the most
@@ -362,11 +362,12 @@ def _results(rows, keys, as_json, as_csv, quiet, explicit, folders):
               help="No table, progress bar or notes: errors and gate breaks only (--json and --csv "
                    "are still printed).")
 @click.option("--debug", is_flag=True, help="Show tracebacks for unexpected errors.")
+@executor_options
 def metrics(reference, candidates, as_json, as_csv, only, max_volume_change, max_hausdorff,
-            max_normal_error, samples, heatmap, heatmap_max, format, quiet, debug):
+            max_normal_error, samples, heatmap, heatmap_max, format, quiet, debug, executor, scheduler):
     try:
         _run(reference, candidates, as_json, as_csv, only, (max_volume_change, max_hausdorff, max_normal_error),
-             samples, heatmap, heatmap_max, format, quiet, debug)
+             samples, heatmap, heatmap_max, format, quiet, debug, (executor, scheduler))
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         sys.exit(ExitCode.INTERRUPTED)
@@ -390,7 +391,7 @@ def _jobs(reference, candidates):
 
 
 def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heatmap, heatmap_max, format,
-         quiet, debug):
+         quiet, debug, where=("local", None)):
     if as_json and as_csv:
         raise click.UsageError("--json and --csv are mutually exclusive: give one or the other")
     stdin_uses = [reference, *candidates].count("-")
@@ -404,7 +405,6 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
     heat_paths = _heatmap_paths(heatmap, jobs) if heatmap and jobs else [None] * len(jobs)
 
     from smoothcli.analysis.metrics import compare
-    from smoothcli.errors import InputError, ParameterError
     from smoothcli.io import read_shape
 
     def err(line):
@@ -419,27 +419,18 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
         return read_shape(path)
 
     def failure(label, e):
-        """The one line for a file that could not be read, measured or written."""
-        if isinstance(e, InputError):
-            return str(e)
-        if isinstance(e, ParameterError):  # e.g. a 2D candidate against a 3D reference
-            return f"{label}: {one_line(e)}"
-        if isinstance(e, OSError):
-            return f"{label}: {e.strerror or one_line(e)}"
-        if isinstance(e, MemoryError):
-            return f"{label}: out of memory"
-        if debug:
-            import traceback
+        return _failure(label, e, debug)
 
-            traceback.print_exc()
-        return f"{label}: {type(e).__name__}: {one_line(e)}"  # a bug or an unforeseen input
+    remote = None  # --executor dask: (metrics, heat map bytes, failure) of each job in order
+    if where != ("local", None):
+        remote = _remote(jobs, heat_paths, folders, format, samples, needed_keys(only, thresholds), heatmap_max,
+                         debug, where)
 
     for line in problems:
         err(line)
     failed = bool(problems)
     keys = only or KEYS
-    needed = tuple(dict.fromkeys(keys + tuple(k for k, t in zip(GATE_KEYS, thresholds, strict=True)
-                                               if t is not None)))
+    needed = needed_keys(only, thresholds)
     refs = {}  # one reference read once, however many candidates
     rows, broken = [], False
     progress = None
@@ -453,8 +444,17 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
     try:
         for (ref_path, path, _), heat in zip(jobs, heat_paths, strict=True):
             label = name(path)
+            outcome = _next_outcome(remote) if remote is not None else None
             try:
-                if ref_path not in refs:
+                if outcome is not None:
+                    m, heat_data, problem = outcome
+                    if problem is not None:
+                        err(problem)
+                        failed = True
+                        continue
+                    if heat_data is not None:
+                        _write_heatmap_bytes(heat, heat_data)
+                elif ref_path not in refs:
                     refs.clear()
                     try:
                         refs[ref_path] = read(ref_path)
@@ -464,10 +464,11 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
                         if not folders:  # without its reference no candidate can be measured
                             sys.exit(ExitCode.FAILED)
                         continue
-                ref, cand = refs[ref_path], read(path)
-                m = compare(ref, cand, samples=samples, keys=needed)
-                if heat is not None:
-                    _write_heatmap(ref, cand, heat, heatmap_max)
+                if outcome is None:
+                    ref, cand = refs[ref_path], read(path)
+                    m = compare(ref, cand, samples=samples, keys=needed)
+                    if heat is not None:
+                        _write_heatmap(ref, cand, heat, heatmap_max)
             except Exception as e:
                 err(failure(label, e))
                 failed = True
@@ -490,6 +491,145 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
     if failed:
         sys.exit(ExitCode.FAILED)
     sys.exit(ExitCode.GATE if broken else ExitCode.OK)
+
+
+def needed_keys(only, thresholds):
+    """The figures to compute: those asked for (every one by default) and those the gates read."""
+    keys = only or KEYS
+    return tuple(dict.fromkeys(keys + tuple(k for k, t in zip(GATE_KEYS, thresholds, strict=True) if t is not None)))
+
+
+def _failure(label, e, debug=False):
+    """The one line for a file that could not be read, measured or written."""
+    from smoothcli.errors import InputError, ParameterError
+
+    if isinstance(e, InputError):
+        return str(e)
+    if isinstance(e, ParameterError):  # e.g. a 2D candidate against a 3D reference
+        return f"{label}: {one_line(e)}"
+    if isinstance(e, OSError):
+        return f"{label}: {e.strerror or one_line(e)}"
+    if isinstance(e, MemoryError):
+        return f"{label}: out of memory"
+    if debug:
+        import traceback
+
+        traceback.print_exc()
+    return f"{label}: {type(e).__name__}: {one_line(e)}"  # a bug or an unforeseen input
+
+
+def _measure_bytes(reference, candidate, fmt, samples, keys, heat, vmax, debug):
+    """What a Dask worker runs for one pair (``--executor dask``): ``reference`` and ``candidate`` are
+    ``(name, bytes)``; returns ``(metrics, heat map PLY bytes or None, None)``, or ``(None, None,
+    the failure's one line)``."""
+    import io
+
+    from smoothcli.analysis.metrics import compare
+
+    shapes = []
+    for name, data in (reference, candidate):
+        try:
+            shapes.append(_parse(name, data, fmt))
+        except Exception as e:
+            return None, None, _failure(name, e, debug)
+    try:
+        m = compare(*shapes, samples=samples, keys=keys)
+        if heat is None:
+            return m, None, None
+        from smoothcli.analysis.heatmap import heatmap_shape
+        from smoothcli.io import write_shape
+
+        out = io.BytesIO()
+        write_shape(heatmap_shape(*shapes, vmax)[0], out, format="ply")
+        return m, out.getvalue(), None
+    except Exception as e:
+        return None, None, _failure(candidate[0], e, debug)
+
+
+def _parse(name, data, fmt):
+    """The shape in ``data``, the bytes of the file ``name`` (read elsewhere)."""
+    import io
+
+    from smoothcli.io import format_of, read_shape
+
+    stream = io.BytesIO(data)
+    stream.name = name  # read_shape names the file in its messages by the stream's name
+    return read_shape(stream, format=fmt if name == "<stdin>" else format_of(name))
+
+
+def _remote(jobs, heat_paths, folders, fmt, samples, keys, vmax, debug, where):
+    """``--executor dask``: a generator of ``(metrics, heat map bytes, failure line)`` for every job,
+    in order, measured on a Dask cluster (the client reads the files and writes the heat maps).
+    A single reference is read and checked here first (a broken one ends the run, as locally); the
+    cluster is reached at the first ``next``."""
+    from smoothcli.cli.batch import BatchOptions, UsageProblem
+    from smoothcli.cli.batch.dask_executor import dask_executor
+    from smoothcli.cli.batch.signals import NO_SIGNALS
+    from smoothcli.io.sources import read_path, stat_path
+
+    executor, scheduler = where
+    if executor != "dask":
+        raise click.UsageError(f"unknown executor {executor!r} (known: local, dask)"
+                               if executor != "local" else "--scheduler needs --executor dask")
+    try:
+        cluster = dask_executor(BatchOptions(executor="dask", scheduler=scheduler, debug=debug), len(jobs),
+                                NO_SIGNALS)
+    except UsageProblem as e:
+        raise click.UsageError(str(e)) from None
+    kept = {}  # the bytes of stdin and of a single reference, read once
+
+    def read_bytes(path):
+        if path in kept:
+            return kept[path]
+        data = sys.stdin.buffer.read() if path == "-" else read_path(path, stat_path(path, False), None)
+        if path == "-" or not folders:
+            kept[path] = data
+        return data
+
+    if jobs and not folders:
+        ref = jobs[0][0]
+        try:
+            _parse(_label(ref), read_bytes(ref), fmt)
+        except Exception as e:
+            click.echo(_failure(_label(ref), e, debug), err=True)
+            sys.exit(ExitCode.FAILED)
+
+    def arguments(i):
+        (ref, cand, _), heat = jobs[i], heat_paths[i]
+        return ((_label(ref), read_bytes(ref)), (_label(cand), read_bytes(cand)), fmt, samples, keys,
+                heat, vmax, debug)
+
+    def outcomes():
+        for i, outcome in cluster.map_ordered(_measure_bytes, range(len(jobs)), arguments):
+            if isinstance(outcome, Exception):  # unreadable here, or the cluster gave up on it
+                yield None, None, _failure(_label(jobs[i][1]), outcome, debug)
+            else:
+                yield outcome
+
+    return outcomes()
+
+
+def _next_outcome(remote):
+    """The next job's outcome; a cluster out of reach is one line and exit 2."""
+    from smoothcli.cli.batch import UsageProblem
+
+    try:
+        return next(remote)
+    except UsageProblem as e:
+        click.echo(f"smoothcli metrics: {e}", err=True)
+        sys.exit(ExitCode.USAGE)
+
+
+def _write_heatmap_bytes(path, data):
+    """A heat map's bytes (made on a worker) to ``path``, atomically, folders made as needed."""
+    from smoothcli.cli.batch.process import write_bytes
+    from smoothcli.cli.batch.tasks import Task
+
+    write_bytes(Task(0, "", path), data)
+
+
+def _label(path):
+    return "<stdin>" if path == "-" else path
 
 
 def _write_heatmap(ref, cand, path, vmax):

@@ -300,3 +300,52 @@ def test_ctrl_c_cancels_the_batch_exit_130_and_no_temporary_file(processes, tmp_
     assert "interrupted; no partial output left" in err.decode()
     files = [f for _, _, fs in os.walk(out) for f in fs]
     assert 0 < len(files) < 8 and not [f for f in files if f.startswith(".")]
+
+
+# -- metrics over folders ------------------------------------------------------------------------------------
+
+
+@pytest.fixture()
+def candidates(tmp_path, folder):
+    """clean.ply, and the folder smoothed (one broken file among them)."""
+    V, F = icosphere(2)
+    write_shape(Shape(V, F), str(tmp_path / "clean.ply"))
+    assert run("taubin", folder, tmp_path / "smoothed", "-n", "5", "--jobs", "1", "-q").exit_code == 1
+    (tmp_path / "smoothed" / "m9_broken.ply").write_bytes(BROKEN)
+    return tmp_path / "clean.ply", tmp_path / "smoothed"
+
+
+@needs_distributed
+def test_metrics_over_a_folder_on_the_cluster_gives_the_local_figures(cluster, candidates, tmp_path):
+    clean, smoothed = candidates
+    local = run("metrics", clean, smoothed, "--csv", "--heatmap", tmp_path / "h_local")
+    dask = run("metrics", clean, smoothed, "--csv", "--heatmap", tmp_path / "h_dask", "--executor", "dask",
+               "--scheduler", cluster)
+    assert local.exit_code == dask.exit_code == 1
+    assert dask.stdout == local.stdout and dask.stdout.count("\n") == 1 + 6
+    assert [ln for ln in dask.stderr.splitlines() if "m9_broken.ply" in ln] == \
+        [ln for ln in local.stderr.splitlines() if "m9_broken.ply" in ln]
+    assert tree(tmp_path / "h_dask") == tree(tmp_path / "h_local") and len(tree(tmp_path / "h_dask")) == 6
+
+
+@needs_distributed
+def test_metrics_folder_against_folder_and_a_broken_reference(cluster, candidates, folder, tmp_path):
+    _, smoothed = candidates
+    local = run("metrics", folder, smoothed, "--json")
+    dask = run("metrics", folder, smoothed, "--json", "--executor", "dask", "--scheduler", cluster)
+    assert local.exit_code == dask.exit_code == 1  # the broken reference and the broken candidate
+    assert json.loads(dask.stdout) == json.loads(local.stdout)
+    assert sorted(dask.stderr.splitlines()) == sorted(local.stderr.splitlines())
+    r = run("metrics", folder / "m3_broken.ply", smoothed, "-q", "--executor", "dask", "--scheduler", cluster)
+    assert r.exit_code == 1 and r.stderr.strip().splitlines() == [
+        ln for ln in run("metrics", folder / "m3_broken.ply", smoothed, "-q").stderr.strip().splitlines()]
+
+
+def test_metrics_cluster_options_are_usage_errors_without_the_executor_or_the_extra(tmp_path, monkeypatch):
+    V, F = icosphere(1)
+    write_shape(Shape(V, F), str(tmp_path / "a.ply"))
+    r = run("metrics", tmp_path / "a.ply", tmp_path / "a.ply", "--scheduler", "tcp://127.0.0.1:8786")
+    assert r.exit_code == 2 and "--scheduler needs --executor dask" in r.output
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    r = run("metrics", tmp_path / "a.ply", tmp_path / "a.ply", "--executor", "dask")
+    assert r.exit_code == 2 and "pip install 'smoothcli[dask]'" in r.output
