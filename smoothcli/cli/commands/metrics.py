@@ -487,6 +487,8 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
     finally:
         if progress is not None:
             progress.stop()
+        if remote is not None:
+            remote.close()  # the cluster's client (and a local cluster) closed now, not when collected
     _results(rows, keys, as_json, as_csv, quiet, only is not None, folders)
     if failed:
         sys.exit(ExitCode.FAILED)
@@ -600,11 +602,14 @@ def _remote(jobs, heat_paths, folders, fmt, samples, keys, vmax, debug, where):
                 heat, vmax, debug)
 
     def outcomes():
-        for i, outcome in cluster.map_ordered(_measure_bytes, range(len(jobs)), arguments):
-            if isinstance(outcome, Exception):  # unreadable here, or the cluster gave up on it
-                yield None, None, _failure(_label(jobs[i][1]), outcome, debug)
-            else:
-                yield outcome
+        import contextlib
+
+        with contextlib.closing(cluster.map_ordered(_measure_bytes, range(len(jobs)), arguments)) as results:
+            for i, outcome in results:
+                if isinstance(outcome, Exception):  # unreadable here, or the cluster gave up on it
+                    yield None, None, _failure(_label(jobs[i][1]), outcome, debug)
+                else:
+                    yield outcome
 
     return outcomes()
 
