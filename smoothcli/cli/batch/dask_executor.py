@@ -22,13 +22,24 @@ only here, when the executor is made: local runs and ``--help`` never import it.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import uuid
 
 from smoothcli.cli.batch.executors import set_threads
 from smoothcli.cli.batch.process import read_bytes, recording, write_bytes
-from smoothcli.cli.batch.tasks import FAILED, OK, BatchOptions, Result, UsageProblem, display
+from smoothcli.cli.batch.tasks import (
+    FAILED,
+    OK,
+    STDIO,
+    BatchOptions,
+    Result,
+    Task,
+    UsageProblem,
+    display,
+    display_output,
+)
 from smoothcli.cli.options import default_jobs
 from smoothcli.cli.output import one_line
 
@@ -95,6 +106,32 @@ def check_address(address: str) -> None:
     protocol, _ = parse_address(address)
     if protocol in ("tcp", "tls"):
         get_address_host_port(address)
+
+
+def absolute(task: Task) -> Task:
+    """``task`` with absolute paths (``--shared-fs``: what the workers open)."""
+    return dataclasses.replace(task, **{k: os.path.abspath(getattr(task, k)) for k in ("source", "output")
+                                       if getattr(task, k) != STDIO})
+
+
+def relabel(res: Result, ran: Task, task: Task) -> Result:
+    """``res`` of ``ran`` (``task`` with absolute paths) naming the files as ``task`` does, as a local
+    run's messages and report do.
+
+    Examples
+    --------
+    >>> t = Task(0, "in/a.ply", "out/a.ply")
+    >>> r = relabel(Result(0, "failed", os.path.abspath("in/a.ply") + ": no faces"), absolute(t), t)
+    >>> r.message
+    'in/a.ply: no faces'
+    """
+    for k in ("source", "output"):
+        long, short = getattr(ran, k), getattr(task, k)
+        if long != short:
+            res.message = res.message.replace(long, short)
+            if res.report is not None and k in res.report:
+                res.report[k] = display(short) if k == "source" else display_output(short)
+    return res
 
 
 def run_on_worker(job, task, data):
@@ -266,14 +303,16 @@ class DaskExecutor:
 
     def _submit(self, client, job, task, run_id):
         """The future of ``task`` on the cluster, or its failed Result when its source cannot be read."""
-        data = None
-        if not self.shared_fs:
+        data, remote_task = None, task
+        if self.shared_fs and STDIO not in (task.source, task.output):
+            remote_task = absolute(task)  # a worker's working directory is not the client's
+        else:  # stdin and stdout are the client's, whatever the workers share
             res = Result(task.index, OK)
             with recording(res, task, job.opts):
                 data = read_bytes(task)
             if res.status != OK:
                 return res
-        return client.submit(run_on_worker, job, task, data, key=f"smoothcli-{run_id}-{task.index}",
+        return client.submit(run_on_worker, job, remote_task, data, key=f"smoothcli-{run_id}-{task.index}",
                              pure=False, retries=RETRIES)
 
     def _collect(self, future, task, job) -> Result:
@@ -287,7 +326,7 @@ class DaskExecutor:
                 write_bytes(task, payload, self.signals)
             if res.status != OK:
                 res.report = None
-        return res
+        return relabel(res, absolute(task), task)
 
 
 def dask_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> DaskExecutor:

@@ -24,8 +24,8 @@ needs_distributed = pytest.mark.skipif(not HAVE_DISTRIBUTED, reason="the dask ex
 BROKEN = b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"
 
 
-def run(*args, env=None):
-    return CliRunner().invoke(cli, [str(a) for a in args], env=env)
+def run(*args, env=None, input=None):
+    return CliRunner().invoke(cli, [str(a) for a in args], env=env, input=input)
 
 
 def tree(root):
@@ -154,12 +154,22 @@ def test_a_broken_file_fails_only_itself_with_its_one_line(cluster, folder, tmp_
 
 
 @needs_distributed
-def test_shared_fs_workers_write_the_same_bytes(cluster, folder, tmp_path):
-    run("taubin", folder, tmp_path / "local", "-n", "7", "--jobs", "1", "-q")
-    r = run("taubin", folder, tmp_path / "out", "-n", "7", "--executor", "dask", "--scheduler", cluster,
-            "--shared-fs", "-q")
-    assert r.exit_code == 1 and "m3_broken.ply" in r.output
+def test_shared_fs_workers_write_the_same_bytes_and_name_files_as_given(cluster, folder, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # relative paths: the workers' working directory is not this one
+    local = run("taubin", "in", "local", "-n", "7", "--jobs", "1", "-q", "--report", "l.json")
+    r = run("taubin", "in", "out", "-n", "7", "--executor", "dask", "--scheduler", cluster, "--shared-fs", "-q",
+            "--report", "d.json")
+    assert r.exit_code == local.exit_code == 1
+    assert r.stderr == local.stderr and r.stderr.startswith("in/m3_broken.ply: ")
     assert tree(tmp_path / "out") == tree(tmp_path / "local")
+    rep_l, rep_d = (json.loads((tmp_path / n).read_text()) for n in ("l.json", "d.json"))
+    assert [e["source"] for e in rep_d] == [e["source"] for e in rep_l]
+    assert [e["output"] for e in rep_d] == [e["output"].replace("local/", "out/", 1) for e in rep_l]
+    # stdin and stdout stay the client's
+    data = (folder / "m0.ply").read_bytes()
+    s = run("laplacian", "-", "-", "-f", "ply", "--executor", "dask", "--scheduler", cluster, "--shared-fs", input=data)
+    assert s.exit_code == 0
+    assert s.stdout_bytes == run("laplacian", "-", "-", "-f", "ply", input=data).stdout_bytes
 
 
 @needs_distributed
