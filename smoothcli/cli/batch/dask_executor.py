@@ -41,7 +41,7 @@ from smoothcli.cli.batch.tasks import (
     display_output,
 )
 from smoothcli.cli.options import default_jobs
-from smoothcli.cli.output import one_line
+from smoothcli.cli.output import err_line, one_line
 
 SCHEDULER_ENV = "SMOOTHCLI_SCHEDULER"
 INSTALL_HINT = "pip install 'smoothcli[dask]'"
@@ -228,7 +228,10 @@ class DaskExecutor:
     def _run(self, client, tasks, job, on_result):
         from distributed import as_completed
 
-        window = IN_FLIGHT_PER_WORKER * max(1, self._workers(client))
+        workers = self._workers(client)
+        if workers == 0 and not job.opts.quiet:  # tasks wait for a worker to join: say so, not a silent hang
+            err_line(f"note: the Dask scheduler at {self.address} has no workers yet; the files wait for one")
+        window = IN_FLIGHT_PER_WORKER * max(1, workers or self.n_workers)
         pending = iter(tasks)
         running = {}  # future -> task
         done = as_completed(loop=client.loop)
@@ -269,7 +272,7 @@ class DaskExecutor:
         from collections import deque
 
         with quiet_logs(self.debug), self.client() as client:
-            window = IN_FLIGHT_PER_WORKER * max(1, self._workers(client))
+            window = IN_FLIGHT_PER_WORKER * max(1, self._workers(client) or self.n_workers)
             queue = deque()  # (item, future or exception)
             items = iter(items)
             try:
@@ -296,8 +299,9 @@ class DaskExecutor:
                 client.cancel([f for _, f in queue if not isinstance(f, Exception)], force=True)
 
     def _workers(self, client) -> int:
+        """Workers the scheduler has now (``n_workers`` when it cannot say)."""
         try:
-            return len(client.scheduler_info(n_workers=-1).get("workers", {})) or self.n_workers
+            return len(client.scheduler_info(n_workers=-1).get("workers", {}))
         except Exception:
             return self.n_workers
 
