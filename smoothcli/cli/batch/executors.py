@@ -18,7 +18,8 @@ A factory is called as ``factory(opts, n_tasks, signals, callback=None)``: the b
 and whatever the executor reads from them), the number of tasks it will get, the run's StopSignals,
 and a per-iteration ``callback(i, n)`` for a single task (a progress bar; None when there is none).
 The registry holds factories as ``"module:attribute"`` so that naming one imports nothing until it is
-used (a local run never imports a cluster client).
+used (a local run never imports a cluster client): ``local`` (below) and ``dask``
+(:mod:`smoothcli.cli.batch.dask_executor`).
 
 Where the work runs: the local executors call ``job.run(task, signals, callback)`` (read, transform,
 write). An executor whose workers do not see the client's files reads each source's bytes in the
@@ -39,6 +40,7 @@ from smoothcli.cli.options import default_jobs
 # name -> "module:factory" (or the factory itself, see register_executor)
 EXECUTORS: dict = {
     "local": "smoothcli.cli.batch.executors:local_executor",
+    "dask": "smoothcli.cli.batch.dask_executor:dask_executor",
 }
 
 
@@ -71,7 +73,7 @@ def make_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> E
     >>> make_executor(BatchOptions(executor="carrier-pigeon"), 5, NO_SIGNALS)
     Traceback (most recent call last):
     ...
-    smoothcli.cli.batch.tasks.UsageProblem: unknown executor 'carrier-pigeon' (known: local)
+    smoothcli.cli.batch.tasks.UsageProblem: unknown executor 'carrier-pigeon' (known: local, dask)
     """
     factory = EXECUTORS.get(opts.executor)
     if factory is None:
@@ -123,6 +125,8 @@ def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> 
     >>> type(pool).__name__, pool.n_workers
     ('ProcessPool', 3)
     """
+    if opts.scheduler or opts.shared_fs:
+        raise UsageProblem(f"{'--scheduler' if opts.scheduler else '--shared-fs'} needs --executor dask")
     jobs = opts.jobs or default_jobs()
     if n_tasks == 1:
         return SerialExecutor(signals, threads=jobs, callback=callback)
