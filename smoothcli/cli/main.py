@@ -53,6 +53,12 @@ class LazyGroup(click.Group):
         except KeyboardInterrupt:
             sys.stderr.write("interrupted\n")
             sys.exit(130)
+        except OSError as e:
+            if e.filename is not None or isinstance(e, BrokenPipeError):
+                raise
+            from smoothcli.cli.output import stdout_failed
+
+            stdout_failed(e)  # a write to stdout failed (a full disk): one line, exit 1
 
     def format_commands(self, ctx, formatter):
         specs = _filter_specs()

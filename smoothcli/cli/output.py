@@ -83,3 +83,16 @@ def err_line(msg: str) -> None:
     """Write ``msg`` as one line on stderr, at once (it must come before a pending exit)."""
     sys.stderr.write(msg.rstrip("\n") + "\n")
     sys.stderr.flush()
+
+
+def stdout_failed(e: OSError):
+    """End the command after the write error ``e`` on stdout (a full disk, /dev/full): one line and
+    exit 1, with stdout sent to /dev/null so that Python's flush at exit does not fail again."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, AttributeError, ValueError):
+        pass
+    err_line(f"<stdout>: {e.strerror or one_line(e)}")
+    sys.exit(ExitCode.FAILED)

@@ -115,7 +115,7 @@ def test_plot_never_overwrites_the_spectrum_mesh(tmp_path):
         assert r.exit_code == 2 and "Traceback" not in r.output, (plot, r.output)
         assert mesh.read_bytes() == before
     r = run("--spectrum", mesh, "--plot", hard)
-    assert "is the --spectrum mesh" in r.stderr and r.stdout == ""  # refused before any work
+    assert "refusing to overwrite an input" in r.stderr and r.stdout == ""  # refused before any work
 
 
 def test_plot_with_a_non_image_extension_is_refused_before_any_work(tmp_path):

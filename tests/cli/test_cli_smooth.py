@@ -206,11 +206,17 @@ def test_bad_lambda_fails_before_any_file_of_a_batch(sphere, tmp_path):
 
 
 def test_a_pin_beyond_one_files_vertices_is_that_files_error(sphere, tmp_path):
-    # the range depends on each file: the batch goes on, names the file, exits 1 (not a usage error)
+    # one file: its parameter problem is the command line's (exit 2); among several files it is that
+    # file's (exit 1): the batch goes on and writes the others
     path, V, F = sphere
     r = run("taubin", path, tmp_path / "out.ply", "--pin", 99999)
-    assert r.exit_code == 1 and r.stderr.startswith(f"{path}: ") and "out of range (valid 0..641)" in r.stderr
+    assert r.exit_code == 2 and r.stderr.startswith(f"{path}: ") and "out of range (valid 0..641)" in r.stderr
     assert not (tmp_path / "out.ply").exists()
+    small = tmp_path / "small.obj"
+    small.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    r = run("taubin", path, small, tmp_path / "outs", "--pin", 5)
+    assert r.exit_code == 1 and f"{small}: pinned vertex index 5 is out of range (valid 0..2)" in r.stderr
+    assert (tmp_path / "outs" / os.path.basename(path)).exists() and not (tmp_path / "outs" / "small.obj").exists()
 
 
 def test_the_message_names_the_option_the_user_gave(sphere, tmp_path):

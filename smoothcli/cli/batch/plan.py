@@ -13,13 +13,13 @@ Nothing here reads a shape or writes a file; everything is decided from paths an
 """
 from __future__ import annotations
 
-import contextlib
 import functools
 import os
 import re
 from typing import NamedTuple
 
 from smoothcli.cli.batch.tasks import SKIPPED, STDIO, BatchOptions, Result, Task, UsageProblem
+from smoothcli.cli.guard import Identities
 from smoothcli.errors import InputError
 
 
@@ -140,26 +140,6 @@ def inside(path: str, root: str) -> bool:
     return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
 
 
-class Identities:
-    """The files a batch reads, for an O(1) "is this output one of them?" (same inode, or same path)."""
-
-    def __init__(self, paths):
-        self.inodes, self.paths = {}, {}
-        for p in paths:
-            with contextlib.suppress(OSError):
-                st = os.stat(p)
-                self.inodes[(st.st_dev, st.st_ino)] = p
-            self.paths[os.path.normcase(os.path.realpath(p))] = p
-
-    def find(self, path):
-        """The source that ``path`` is (through links, '..', hard links), or None."""
-        with contextlib.suppress(OSError):
-            st = os.stat(path)
-            if (st.st_dev, st.st_ino) in self.inodes:
-                return self.inodes[(st.st_dev, st.st_ino)]
-        return self.paths.get(os.path.normcase(os.path.realpath(path)))
-
-
 class Plan(NamedTuple):
     """The tasks of a command line, in source order; ``missing``: the sources that do not exist
     (per-file failures, as with cp); ``single``: DEST is one output file (or stdout), not a directory."""
@@ -256,7 +236,11 @@ def plan(sources, dest, opts: BatchOptions) -> Plan:
         if os.path.isdir(src):
             if inside(dest, src):
                 raise UsageProblem(f"DEST {dest} is inside the source directory {src}: choose another")
-            for rel in walk(src, opts.glob, exts):
+            try:
+                found = walk(src, opts.glob, exts)
+            except re.error as e:
+                raise UsageProblem(f"--glob: not a valid pattern ({e})") from None
+            for rel in found:
                 tasks.append(Task(len(tasks), os.path.join(src, *rel.split("/")),
                                   os.path.join(dest, *rel.split("/"))))
         elif os.path.exists(src):

@@ -10,6 +10,7 @@ same bytes. Whatever fails, a task becomes one Result: a failure of one file nev
 from __future__ import annotations
 
 import contextlib
+import errno
 import inspect
 import io
 import os
@@ -40,6 +41,8 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
 
     with guard.writing():
         if task.output == STDIO:
+            if sys.stdout is None:
+                raise OSError(errno.EBADF, "standard output is closed", "<stdout>")
             write_shape(shape, sys.stdout.buffer, format=task.out_format)
             sys.stdout.buffer.flush()
         else:

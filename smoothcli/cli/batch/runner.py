@@ -10,6 +10,7 @@ from smoothcli.cli.batch.process import Job
 from smoothcli.cli.batch.progress import Progress
 from smoothcli.cli.batch.signals import StopSignals, exit_code, stop_message
 from smoothcli.cli.batch.tasks import FAILED, OK, SKIPPED, STDIO, USAGE, BatchOptions, Result, UsageProblem, display
+from smoothcli.cli.guard import clash, unwritable
 from smoothcli.cli.output import ExitCode, err_line
 
 
@@ -85,12 +86,23 @@ def run_batch(sources, dest, transform, params: dict, opts: BatchOptions) -> int
 def _run(sources, dest, job, signals):
     import click
 
+    sources = list(sources)
+
     opts = job.opts
     interactive = not opts.quiet and sys.stderr.isatty()
     try:
         tasks, missing, single = plan(sources, dest, opts)
         if opts.report == STDIO and any(t.output == STDIO for t in tasks):
             raise UsageProblem("--report - and DEST - both want standard output: send one to a file")
+        if opts.report and opts.report != STDIO:
+            problem = clash(opts.report, sources + [t.source for t in tasks], [t.output for t in tasks],
+                            what="--report")
+            if problem:
+                raise UsageProblem(problem)
+            problem = unwritable(opts.report)
+            if problem:  # found now, not after the whole batch has run
+                err_line(f"{opts.report}: cannot write the report: {problem}")
+                return ExitCode.FAILED
         failures = [f"{m}: no such file or directory" for m in missing]
         if opts.fail_fast and failures:
             tasks = []
@@ -138,7 +150,7 @@ def _run(sources, dest, job, signals):
         if not tasks and not missing:
             msg = f"{opts.prog}: no shape files found in {', '.join(sources)}"
         err_line(msg)
-    if collect.count(USAGE):
+    if collect.count(USAGE) and single:  # one file: its parameter problem is the command line's
         return ExitCode.USAGE
     return ExitCode.FAILED if failures else ExitCode.OK
 

@@ -107,7 +107,6 @@ def _spectrum(path, weights, boundary, seed):
 def _check_plot(plot, spectrum_path):
     """Refuse a --plot that cannot be a picture or would overwrite the --spectrum mesh (exit 2), or cannot be
     written (exit 1), before any work."""
-    import os
     import sys
 
     from smoothcli.analysis.design import plot_format
@@ -117,19 +116,12 @@ def _check_plot(plot, spectrum_path):
         plot_format(plot)
     except ParameterError as e:
         raise click.BadParameter(str(e), param_hint="'--plot'") from None
-    if spectrum_path is not None and _same_file(plot, spectrum_path):
-        raise click.BadParameter(f"{plot} is the --spectrum mesh {spectrum_path}: the plot would overwrite it",
-                                 param_hint="'--plot'")
-    parent = os.path.dirname(os.path.abspath(plot))
-    problem = None
-    if os.path.isdir(plot):
-        problem = "is a directory"
-    elif not os.path.isdir(parent):
-        problem = "its folder does not exist" if not os.path.exists(parent) else "parent is not a directory"
-    elif os.path.exists(plot) and not os.access(plot, os.W_OK):
-        problem = "is read-only (not replaced)"
-    elif not os.access(parent, os.W_OK | os.X_OK):
-        problem = "its folder is not writable"
+    from smoothcli.cli.guard import clash, unwritable
+
+    same = clash(plot, [spectrum_path] if spectrum_path is not None else [], what="--plot")
+    if same:
+        raise click.BadParameter(same, param_hint="'--plot'")
+    problem = unwritable(plot, create_parents=False)
     if problem:
         click.echo(f"{plot}: {problem}", err=True)
         sys.exit(ExitCode.FAILED)
@@ -138,17 +130,6 @@ def _check_plot(plot, spectrum_path):
     except ImportError:
         click.echo(f"error: {PLOT_MISSING}", err=True)
         sys.exit(ExitCode.FAILED)
-
-
-def _same_file(a, b):
-    """Whether two paths name one file (through symlinks, '..' and hard links: the same device and inode)."""
-    import os
-
-    try:
-        sa, sb = os.stat(a), os.stat(b)
-    except OSError:
-        return False
-    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
 
 
 @click.command(context_settings=CONTEXT)

@@ -189,6 +189,8 @@ def _heatmap_paths(out, jobs):
     folder = len(jobs) > 1 or os.path.isdir(out) or out.endswith(("/", os.sep))
     if not folder and os.path.splitext(out)[1].lower() != ".ply":
         raise click.UsageError(f"--heatmap {out}: a heat map is a PLY file (name it .ply) or a folder")
+    from smoothcli.cli.guard import clash
+
     paths = []
     for _, cand, rel in jobs:
         if not folder:
@@ -203,7 +205,7 @@ def _heatmap_paths(out, jobs):
         if real in seen:
             raise click.UsageError(f"--heatmap: {seen[real]} and {cand} would both write {path}")
         seen[real] = cand
-        if any(real == os.path.realpath(p) or _same_file(path, p) for p in inputs):
+        if clash(path, inputs, what="--heatmap"):
             raise click.UsageError(f"--heatmap: refusing to write {path}: it is one of the inputs")
     return paths
 

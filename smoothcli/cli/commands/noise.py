@@ -23,7 +23,7 @@ from smoothcli.cli.options import batch_options, sources_dest
 @click.option("--direction", type=click.Choice(("normal", "random")), default="normal", show_default=True,
               help="Along vertex normals (curves: perpendicular to the tangent), or isotropic. Point sets "
                    "have no normals: use random.")
-@click.option("--seed", type=int, default=None,
+@click.option("--seed", type=click.IntRange(0, 2**128 - 1), default=None,
               help="Random seed: the same seed gives the same output bit for bit (every file of a batch "
                    "uses it). Default: fresh randomness each run.")
 @batch_options

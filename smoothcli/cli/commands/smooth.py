@@ -40,8 +40,10 @@ def smooth_shape(shape, filter, callback=None, **params):
     Raises
     ------
     InputError
-        For a points-only shape, non-finite coordinates, or a parameter this shape cannot take (a pinned
-        index beyond its vertex count): a problem of this file, which the batch reports with its name.
+        For a points-only shape or non-finite coordinates: a problem of this file, which the batch
+        reports with its name.
+    ParameterError
+        For a parameter this shape cannot take (a pinned index beyond its vertex count).
 
     Examples
     --------
@@ -55,7 +57,6 @@ def smooth_shape(shape, filter, callback=None, **params):
     """
     import numpy as np
 
-    from smoothcli.errors import ParameterError
     from smoothcli.filters import get
 
     if shape.kind == "points":
@@ -64,10 +65,9 @@ def smooth_shape(shape, filter, callback=None, **params):
         raise InputError(None, "NaN or infinite vertex coordinates")
     if params.get("pinned") is not None:
         params["pinned"] = np.asarray(params["pinned"], dtype=np.int64)
-    try:
-        V = get(filter).run(shape.vertices, shape.cells(), callback=callback, **params)
-    except ParameterError as e:  # the options were checked before any file: what is left is this file's
-        raise InputError(None, str(e)) from None
+    # a ParameterError left (the options were checked before any file) is this file's: the batch makes it
+    # exit 2 for a single file, and 1 for a file among several
+    V = get(filter).run(shape.vertices, shape.cells(), callback=callback, **params)
     return shape.with_vertices(V)
 
 

@@ -1,0 +1,109 @@
+"""Every file the tool writes goes through one guard (smoothcli.cli.guard): a --report, --plot or --heatmap
+is never a source nor another output of the run (through '..', symlinks and hard links), exit 2 before any
+work; a report that cannot be written is one line before any smoothing; stdout that is full or closed is
+one line and exit 1; --glob that is not a pattern and a negative --seed are usage errors."""
+import os
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+from conftest import icosphere, noisy
+
+from smoothcli.cli.guard import Identities, clash, unwritable
+from smoothcli.cli.main import cli
+from smoothcli.io import write_shape
+from smoothcli.mesh.shape import Shape
+
+EXE = os.path.join(os.path.dirname(sys.executable), "smoothcli")
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture()
+def src(tmp_path):
+    V, F = icosphere(2)
+    path = tmp_path / "in.ply"
+    write_shape(Shape(noisy(V, F, seed=2), F), str(path))
+    return path
+
+
+def _aliases(path, tmp_path):
+    """The same file named four ways: itself, through '..', a symlink, a hard link."""
+    (tmp_path / "sub").mkdir(exist_ok=True)
+    os.symlink(path, tmp_path / "sym.ply")
+    os.link(path, tmp_path / "hard.ply")
+    return [path, tmp_path / "sub" / ".." / path.name, tmp_path / "sym.ply", tmp_path / "hard.ply"]
+
+
+def test_report_naming_the_source_any_way_is_refused_and_the_source_kept(src, tmp_path):
+    before = src.read_bytes()
+    for alias in _aliases(src, tmp_path):
+        r = run("taubin", src, tmp_path / "out.ply", "--report", alias)
+        assert r.exit_code == 2 and "refusing to overwrite an input" in r.stderr, (alias, r.stderr)
+        assert src.read_bytes() == before and not (tmp_path / "out.ply").exists()
+
+
+def test_report_naming_the_output_is_refused_before_any_work(src, tmp_path):
+    out = tmp_path / "out.ply"
+    r = run("taubin", src, out, "--report", tmp_path / "sub2" / ".." / "out.ply")
+    assert r.exit_code == 2 and "also an output of this run" in r.stderr and not out.exists()
+
+
+def test_report_that_cannot_be_written_is_one_line_before_smoothing(src, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    r = run("taubin", src, tmp_path / "out.ply", "--report", tmp_path / "afile" / "rep.json")
+    assert r.exit_code == 1 and r.stderr.strip().endswith("parent is not a directory")
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out.ply").exists()
+    r = run("taubin", src, tmp_path / "out.ply", "--report", tmp_path)
+    assert r.exit_code == 1 and "is a directory" in r.stderr and not (tmp_path / "out.ply").exists()
+
+
+def test_plot_naming_the_spectrum_mesh_through_a_hard_link_is_refused(src, tmp_path):
+    pytest.importorskip("matplotlib", reason="--plot needs the plot extra")
+    before = src.read_bytes()
+    os.link(src, tmp_path / "hard.png")
+    r = run("design", "--spectrum", src, "--plot", tmp_path / "hard.png")
+    assert r.exit_code == 2 and src.read_bytes() == before
+
+
+def test_heatmap_on_an_input_through_a_symlink_is_refused(src, tmp_path):
+    os.symlink(src, tmp_path / "sym.ply")
+    r = run("metrics", src, src, "--heatmap", tmp_path / "sym.ply")
+    assert r.exit_code == 2 and "input" in r.stderr
+
+
+def test_guard_functions():
+    assert unwritable("/dev/null/x.json") == "parent is not a directory"
+    assert clash("a.ply", [], []) is None
+    ids = Identities(["/nonexistent/x.ply"])
+    assert ids.find("/nonexistent/y/../x.ply") == "/nonexistent/x.ply"
+
+
+def test_glob_that_is_no_pattern_and_negative_seed_are_usage_errors(src, tmp_path):
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    (folder / "a.ply").write_bytes(src.read_bytes())
+    r = run("taubin", folder, tmp_path / "o", "--glob", "[z-a]*")
+    assert r.exit_code == 2 and "--glob: not a valid pattern" in r.stderr
+    r = run("noise", src, tmp_path / "n.ply", "--seed", -1)
+    assert r.exit_code == 2 and not (tmp_path / "n.ply").exists()
+
+
+@pytest.mark.parametrize("cmd", [("info", "{src}", "--json"), ("info", "{src}"), ("design", "--json"),
+                                 ("metrics", "{src}", "{src}", "--csv")])
+def test_a_full_stdout_is_one_line_and_exit_1(src, cmd):
+    args = [c.format(src=src) for c in cmd]
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([EXE, *args], stdout=full, stderr=subprocess.PIPE, timeout=120)
+    err = p.stderr.decode()
+    assert p.returncode == 1 and "Traceback" not in err and err.strip() == "<stdout>: No space left on device"
+
+
+def test_taubin_to_a_closed_stdout_is_one_line_and_exit_1(src):
+    p = subprocess.run(f"'{EXE}' taubin '{src}' - -f ply >&-", shell=True, stderr=subprocess.PIPE, timeout=120)
+    err = p.stderr.decode()
+    assert p.returncode == 1 and "Traceback" not in err and "AttributeError" not in err
+    assert "standard output is closed" in err
