@@ -123,9 +123,11 @@ def describe(shape) -> dict:
     from scipy.sparse.csgraph import connected_components
 
     from smoothcli.mesh.cells import as_cells
-    from smoothcli.mesh.geometry import curve_length, mean_edge_length, signed_volume
+    from smoothcli.mesh.geometry import curve_length, mean_edge_length, scale_exponent, signed_volume
 
-    V = np.asarray(shape.vertices, dtype=np.float64)
+    V0 = np.asarray(shape.vertices, dtype=np.float64)
+    e = scale_exponent(V0)  # measures on V / 2^e (exact), scaled back: no overflow at 1e300, no underflow
+    V = np.ldexp(V0, -e) if e else V0
     n, d = V.shape
     c = as_cells(shape.cells() if (shape.n_faces or shape.lines) else None, n)
     edges = c.edges()
@@ -151,6 +153,14 @@ def describe(shape) -> dict:
     if c.has_segments:
         length = curve_length(V, c.segments)
 
+    if e:
+        with np.errstate(over="ignore", under="ignore"):  # a measure beyond the floats: inf (null in JSON)
+            area, volume, length = (None if x is None else float(np.ldexp(x, k * e))
+                                    for x, k in ((area, 2), (volume, 3), (length, 1)))
+    mean_edge = float(mean_edge_length(V, c)) if len(edges) else None
+    if e and mean_edge is not None:
+        with np.errstate(over="ignore", under="ignore"):
+            mean_edge = float(np.ldexp(mean_edge, e))
     closed = sum(1 for ln in shape.lines if len(ln) > 2 and ln[0] == ln[-1])
     return {
         "kind": shape.kind,
@@ -169,8 +179,8 @@ def describe(shape) -> dict:
         "volume": _none_or_float(volume),
         "area": _none_or_float(area),
         "length": _none_or_float(length),
-        "bounding_box": {"min": V.min(axis=0).tolist(), "max": V.max(axis=0).tolist()} if n else None,
-        "mean_edge_length": float(mean_edge_length(V, c)) if len(edges) else None,
+        "bounding_box": {"min": V0.min(axis=0).tolist(), "max": V0.max(axis=0).tolist()} if n else None,
+        "mean_edge_length": mean_edge,
         "curves": len(shape.lines),
         "closed_curves": int(closed),
     }

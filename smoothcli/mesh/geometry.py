@@ -310,3 +310,34 @@ def measure(V, cells):
     if c.has_segments:
         return "length", curve_length(V, c.segments)
     return "none", 0.0
+
+
+SAFE_EXPONENT = 100  # beyond 2^±100 the squares of cross products (sizes^4) overflow or underflow
+
+
+def scale_exponent(V) -> int:
+    """e such that ``np.ldexp(V, -e)`` has its largest magnitude in [0.5, 1), when that magnitude is
+    beyond 2^±100 (where normals, squared distances and tolerances overflow or underflow), else 0.
+    Scaling by a power of two is exact, so what is computed on the scaled values is what the exact
+    arithmetic on V gives, and for coordinates of ordinary size nothing changes at all.
+
+    Examples
+    --------
+    >>> scale_exponent(np.array([[1e300, 0.0]])), scale_exponent(np.array([[3.0, -7.5]]))
+    (997, 0)
+    """
+    V = np.asarray(V, dtype=np.float64)
+    if V.size == 0:
+        return 0
+    m = float(np.max(np.abs(V)))
+    if m == 0 or not np.isfinite(m) or 2.0 ** -SAFE_EXPONENT <= m <= 2.0 ** SAFE_EXPONENT:
+        return 0
+    return int(np.frexp(m)[1])
+
+
+def unit_scaled(V) -> np.ndarray:
+    """V scaled by the power of two of :func:`scale_exponent` (V itself when that is 0): for normals,
+    which do not depend on the scale."""
+    V = np.asarray(V, dtype=np.float64)
+    e = scale_exponent(V)
+    return np.ldexp(V, -e) if e else V

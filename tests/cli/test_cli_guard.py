@@ -107,3 +107,23 @@ def test_taubin_to_a_closed_stdout_is_one_line_and_exit_1(src):
     err = p.stderr.decode()
     assert p.returncode == 1 and "Traceback" not in err and "AttributeError" not in err
     assert "standard output is closed" in err
+
+
+def test_info_at_1e300_keeps_every_vertex_gives_no_warning_and_scales_its_measures(tmp_path):
+    import numpy as np
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=2)
+    with np.errstate(all="ignore"):  # trimesh's own normals of the file overflow: not what is tested
+        trimesh.Trimesh(m.vertices * 1e300, m.faces, process=False).export(tmp_path / "big.stl",
+                                                                          file_type="stl_ascii")
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(tmp_path / "one.stl", file_type="stl_ascii")
+    p = subprocess.run([EXE, "info", tmp_path / "big.stl", tmp_path / "one.stl", "--json"],
+                       capture_output=True, timeout=120)
+    assert p.returncode == 0 and b"Warning" not in p.stderr, p.stderr[-300:]
+    big, one = __import__("json").loads(p.stdout)
+    assert big["vertices"] == one["vertices"] == 162 and big["degenerate_faces"] == one["degenerate_faces"] == 0
+    # lengths scale by the factor (a power of two is exact; 1e300 rounds each coordinate once); the
+    # area (1e600) and volume (1e900) are beyond the floats: null, never a wrong number
+    assert np.isclose(big["mean_edge_length"], one["mean_edge_length"] * 1e300, rtol=1e-12)
+    assert big["area"] is None and big["volume"] is None
