@@ -145,7 +145,8 @@ batch_options = _compose(
                 "path relative to the source directory). Default: every supported extension."),
     _batch("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
            help="Cores to use (default: all). A batch runs N worker processes; a single file "
-                "gives the kernel N threads. 1 is strictly serial."),
+                "gives the kernel N threads. 1 is strictly serial. N above the core count is "
+                "capped at it (more processes than cores only compete)."),
     _batch("--skip-existing", is_flag=True,
            help="Leave outputs that already exist untouched (resume an interrupted batch)."),
     _batch("--fail-fast", is_flag=True, help="Stop at the first file that fails."),

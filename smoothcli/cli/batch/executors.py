@@ -110,7 +110,7 @@ class SerialExecutor:
 def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> Executor:
     """This machine: one task in-process with every core for the kernel (and the per-iteration
     ``callback``); ``--jobs 1`` strictly serial (one kernel thread, the same numbers as workers);
-    otherwise a pool of ``min(jobs, n_tasks)`` forked worker processes, one kernel thread each, so the
+    otherwise a pool of ``min(jobs, n_tasks, cores)`` forked worker processes, one kernel thread each, so the
     bytes written do not depend on ``--jobs``.
 
     Examples
@@ -130,4 +130,5 @@ def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> 
         return SerialExecutor(signals, threads=1)
     from smoothcli.cli.batch.pool import ProcessPool
 
-    return ProcessPool(min(jobs, n_tasks), signals)
+    # more workers than cores only add start-up and contention (--jobs 1000 on 150 files: 5x slower)
+    return ProcessPool(min(jobs, n_tasks, default_jobs()), signals)

@@ -111,8 +111,12 @@ def test_an_unknown_executor_is_a_usage_error_before_any_work(folder, tmp_path, 
     (1, 9, SerialExecutor, 1),  # --jobs 1: strictly serial
     (2, 9, ProcessPool, 2),
     (8, 3, ProcessPool, 3),  # never more workers than files
+    (1000, 150, ProcessPool, 8),  # never more workers than cores (8 here): --jobs 1000 was 5x slower
 ])
-def test_the_local_policy(jobs, n_tasks, kind, size):
+def test_the_local_policy(jobs, n_tasks, kind, size, monkeypatch):
+    import smoothcli.cli.batch.executors as executors
+
+    monkeypatch.setattr(executors, "default_jobs", lambda: 8)
     ex = local_executor(BatchOptions(jobs=jobs), n_tasks, NO_SIGNALS)
     assert type(ex) is kind and (ex.threads if kind is SerialExecutor else ex.n_workers) == size
 
