@@ -12,7 +12,7 @@ import threading
 from smoothcli.errors import InputError
 from smoothcli.io.sources import os_problem
 
-__all__ = ["ReadOnlyFileError", "atomic_write", "make_parents"]
+__all__ = ["ReadOnlyFileError", "atomic_write", "make_parents", "remove_leftovers"]
 
 _UMASK_LOCK = threading.Lock()
 _TEMP_EXTRA = len("." + "." + "XXXXXXXX" + ".tmp")  # what the temporary name adds to the file's name
@@ -147,6 +147,40 @@ def _temp_stem(name, directory) -> str:
     if cut and cut[-1] >= 0xC0:
         cut = cut[:-1]
     return os.fsdecode(cut or raw[:room])
+
+
+def remove_leftovers(path) -> list:
+    """Remove the temporary files an :func:`atomic_write` of ``path`` left behind when its process was
+    killed outright (SIGKILL: no clean-up ran); returns the names removed. Only names of the exact form
+    ``.NAME.XXXXXXXX.tmp`` beside ``path`` are touched.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> for name in (".out.ply.ab12cd34.tmp", ".other.ply.ab12cd34.tmp", "out.ply"):
+    ...     _ = open(os.path.join(d, name), "w").write("x")
+    >>> [os.path.basename(p) for p in remove_leftovers(os.path.join(d, "out.ply"))], sorted(os.listdir(d))
+    (['.out.ply.ab12cd34.tmp'], ['.other.ply.ab12cd34.tmp', 'out.ply'])
+    """
+    import re
+
+    target = os.path.realpath(os.fspath(path)) if os.path.islink(path) else os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(target))
+    stem = _temp_stem(os.path.basename(target), directory)
+    pattern = re.compile(r"\." + re.escape(stem) + r"\.[A-Za-z0-9_]{8}\.tmp\Z")
+    removed = []
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return removed
+    for name in names:
+        if pattern.match(name):
+            full = os.path.join(directory, name)
+            with contextlib.suppress(OSError):
+                os.unlink(full)
+                removed.append(full)
+    return removed
 
 
 def make_parents(path) -> None:

@@ -12,7 +12,7 @@ import sys
 
 from smoothcli.cli.batch.executors import set_threads
 from smoothcli.cli.batch.signals import StopSignals, blocked, exit_code, unblock
-from smoothcli.cli.batch.tasks import FAILED, Result, display
+from smoothcli.cli.batch.tasks import FAILED, STDIO, Result, display
 
 
 def _die_with_parent():
@@ -184,6 +184,10 @@ class ProcessPool:
                             res = None
                         if res is None:  # it died holding w.task
                             w.proc.join(1.0)
+                            if w.task.output != STDIO:  # killed mid-write (SIGKILL): its temporary file stays
+                                from smoothcli.io.atomic import remove_leftovers
+
+                                remove_leftovers(w.task.output)
                             res = Result(w.task.index, FAILED,
                                          f"{display(w.task.source)}: {death_message(w.proc.exitcode)}")
                             w.kill()

@@ -131,3 +131,36 @@ def test_executors_report_every_task_once(folder, tmp_path, make):
     assert sorted(r.index for r in results) == [0, 1, 2, 3]
     assert {r.index: r.status for r in results} == {0: OK, 1: FAILED, 2: OK, 3: OK}
     assert sorted(os.listdir(tmp_path / "o")) == ["m0.ply", "m1.ply", "m2.ply"]
+
+
+def _dies_mid_write(task, shape, guard=None):
+    """A write_output that is SIGKILLed with its temporary file open: no clean-up runs in the worker."""
+    import signal
+
+    from smoothcli.io.atomic import atomic_write
+
+    with atomic_write(task.output) as f:
+        f.write(b"half a file")
+        f.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_the_parent_removes_a_sigkilled_workers_temporary_file(tmp_path, monkeypatch):
+    import multiprocessing as mp
+
+    import smoothcli.cli.batch.process as process
+
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("the patched write reaches the workers only through fork")
+    src = tmp_path / "t.obj"
+    src.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0.5\nf 1 2 3\nf 2 4 3\n")
+    monkeypatch.setattr(process, "write_output", _dies_mid_write)
+    out = tmp_path / "out"
+    out.mkdir()
+    tasks = [Task(i, str(src), str(out / f"o{i}.obj")) for i in range(2)]
+    results = []
+    with StopSignals() as signals:
+        ProcessPool(2, signals).run(tasks, Job(smooth_shape, {"filter": "laplacian"}, BatchOptions()), results.append)
+    assert sorted(r.status for r in results) == ["failed", "failed"]
+    assert all("SIGKILL" in r.message for r in results), [r.message for r in results]
+    assert os.listdir(out) == []  # no '.o0.obj.XXXXXXXX.tmp' left
