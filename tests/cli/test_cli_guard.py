@@ -127,3 +127,24 @@ def test_info_at_1e300_keeps_every_vertex_gives_no_warning_and_scales_its_measur
     # area (1e600) and volume (1e900) are beyond the floats: null, never a wrong number
     assert np.isclose(big["mean_edge_length"], one["mean_edge_length"] * 1e300, rtol=1e-12)
     assert big["area"] is None and big["volume"] is None
+
+
+def test_fuzzed_command_line_values_are_usage_errors_never_tracebacks(src, tmp_path):
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    bad_int = st.one_of(st.integers(min_value=2**63, max_value=10**40), st.integers(max_value=-1))
+    bad_float = st.sampled_from(["nan", "-1", "-inf", "NaN", "-0.5"])
+
+    @settings(max_examples=12, deadline=None, database=None)
+    @given(n=bad_int, pin=bad_int, gate=bad_float, pinfile=st.binary(min_size=1, max_size=40))
+    def check(n, pin, gate, pinfile):
+        for args in (("taubin", src, tmp_path / "o.ply", "-n", n), ("taubin", src, tmp_path / "o.ply", "--pin", pin),
+                     ("metrics", src, src, "--max-volume-change", gate)):
+            r = CliRunner().invoke(cli, [str(a) for a in args])
+            assert r.exit_code == 2 and isinstance(r.exception, SystemExit), (args, r.output)
+        (tmp_path / "pins").write_bytes(b"\xff" + pinfile)  # never UTF-8
+        r = CliRunner().invoke(cli, ["taubin", str(src), str(tmp_path / "o.ply"), "--pin", f"@{tmp_path / 'pins'}"])
+        assert r.exit_code == 2 and not (tmp_path / "o.ply").exists()
+
+    check()
