@@ -120,8 +120,8 @@ def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> 
     >>> type(one).__name__, one.threads
     ('SerialExecutor', 2)
     >>> pool = local_executor(BatchOptions(jobs=4), 3, NO_SIGNALS)
-    >>> type(pool).__name__, pool.n_workers
-    ('ProcessPool', 3)
+    >>> type(pool).__name__, pool.n_workers == min(3, default_jobs())
+    ('ProcessPool', True)
     """
     jobs = opts.jobs or default_jobs()
     if n_tasks == 1:
