@@ -112,7 +112,7 @@ class SerialExecutor:
 def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> Executor:
     """This machine: one task in-process with every core for the kernel (and the per-iteration
     ``callback``); ``--jobs 1`` strictly serial (one kernel thread, the same numbers as workers);
-    otherwise a pool of ``min(jobs, n_tasks)`` forked worker processes, one kernel thread each, so the
+    otherwise a pool of ``min(jobs, n_tasks, cores)`` forked worker processes, one kernel thread each, so the
     bytes written do not depend on ``--jobs``.
 
     Examples
@@ -122,8 +122,8 @@ def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> 
     >>> type(one).__name__, one.threads
     ('SerialExecutor', 2)
     >>> pool = local_executor(BatchOptions(jobs=4), 3, NO_SIGNALS)
-    >>> type(pool).__name__, pool.n_workers
-    ('ProcessPool', 3)
+    >>> type(pool).__name__, pool.n_workers == min(3, default_jobs())
+    ('ProcessPool', True)
     """
     if opts.scheduler or opts.shared_fs:
         raise UsageProblem(f"{'--scheduler' if opts.scheduler else '--shared-fs'} needs --executor dask")
@@ -134,4 +134,5 @@ def local_executor(opts: BatchOptions, n_tasks: int, signals, callback=None) -> 
         return SerialExecutor(signals, threads=1)
     from smoothcli.cli.batch.pool import ProcessPool
 
-    return ProcessPool(min(jobs, n_tasks), signals)
+    # more workers than cores only add start-up and contention (--jobs 1000 on 150 files: 5x slower)
+    return ProcessPool(min(jobs, n_tasks, default_jobs()), signals)
