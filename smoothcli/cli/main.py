@@ -13,6 +13,7 @@ COMMANDS = {
     "laplacian": ("smoothcli.cli.commands.smooth", "laplacian", "Laplacian smoothing (shrinks)."),
     "taubin": ("smoothcli.cli.commands.smooth", "taubin", "Taubin lambda|mu smoothing without shrinkage."),
     "cotangent": ("smoothcli.cli.commands.smooth", "cotangent", "Cotangent-weighted smoothing, explicit or implicit."),
+    "denoise": ("smoothcli.cli.commands.denoise", "denoise", "Feature-preserving denoising: guided, bilateral, Sun."),
     "info": ("smoothcli.cli.commands.info", "info", "Describe shapes: kind, counts, topology, volume, area."),
     "metrics": ("smoothcli.cli.commands.metrics", "metrics", "Measure shrinkage and error against a reference."),
     "design": ("smoothcli.cli.commands.design", "design", "Design a Taubin filter: mu and its transfer function."),

@@ -1,0 +1,314 @@
+"""numba kernels behind :mod:`smoothcli.filters.denoise` (imported only by it, and only when worth it).
+
+Every kernel is compiled twice from one Python function: ``parallel`` (rows split over the threads
+with ``prange``) and ``serial`` (the same loop, for one thread and for forked worker processes, where
+GNU OpenMP must not be entered again). Each output row is computed by one thread from its inputs
+alone, in the same order whatever the thread count, so the bytes never depend on it. fastmath stays
+off. The numpy fallback in :mod:`smoothcli.filters.denoise` computes the same formulas; the two agree
+to rounding (a test checks it).
+
+Neighbourhood builders run twice over their rows: once to count, once to fill (no growing buffers).
+Scratch arrays (visit stamps, queues) are per block of rows, one block per thread.
+"""
+import types
+
+import numba
+import numpy as np
+from numba import prange
+
+
+def _compile(func):
+    """``(parallel, serial)`` dispatchers of ``func``. The serial one is compiled from a copy with its
+    own name: numba's on-disk cache keys machine code by function name and signature, not by the
+    ``parallel`` flag, so one name for both would load one variant's code for the other."""
+
+    def build(f, parallel):
+        try:
+            return numba.njit(cache=True, nogil=True, fastmath=False, parallel=parallel)(f)
+        except Exception:  # no writable cache location (read-only install): compile in each process
+            return numba.njit(cache=False, nogil=True, fastmath=False, parallel=parallel)(f)
+
+    serial = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial",
+                                func.__defaults__, func.__closure__)
+    serial.__qualname__ = func.__qualname__ + "_serial"
+    return build(func, True), build(serial, False)
+
+
+def _blocks(n, nblocks):
+    """Row ranges of ``nblocks`` nearly equal blocks (as an (nblocks + 1,) array of bounds)."""
+    return (np.arange(nblocks + 1, dtype=np.int64) * n) // nblocks
+
+
+# ------------------------------------------------------------------------------ neighbourhoods
+def _ring_rows(cptr, cidx, vfptr, vfidx, include_self, bounds, counts, out_ptr, out, fill):
+    n_faces = len(cptr) - 1
+    for b in prange(len(bounds) - 1):
+        stamp = np.full(n_faces, -1, np.int64)
+        for f in range(bounds[b], bounds[b + 1]):
+            k = 0
+            base = out_ptr[f] if fill else 0
+            if not include_self:
+                stamp[f] = f
+            for c in range(cptr[f], cptr[f + 1]):
+                v = cidx[c]
+                for t in range(vfptr[v], vfptr[v + 1]):
+                    g = vfidx[t]
+                    if stamp[g] != f:
+                        stamp[g] = f
+                        if fill:
+                            out[base + k] = g
+                        k += 1
+            if fill:
+                out[base:base + k].sort()
+            else:
+                counts[f] = k
+
+
+ring_rows, ring_rows_serial = _compile(_ring_rows)
+
+
+def _radius_rows(rptr, ridx, C, radius2, bounds, counts, out_ptr, out, fill):
+    """Breadth-first search from each face through vertex-ring neighbours whose centroid lies within
+    the radius of the start face's centroid (the face itself included)."""
+    n_faces = len(rptr) - 1
+    for b in prange(len(bounds) - 1):
+        stamp = np.full(n_faces, -1, np.int64)
+        queue = np.empty(n_faces, np.int64)
+        for f in range(bounds[b], bounds[b + 1]):
+            stamp[f] = f
+            queue[0] = f
+            head, tail = 0, 1
+            while head < tail:
+                g = queue[head]
+                head += 1
+                for t in range(rptr[g], rptr[g + 1]):
+                    h = ridx[t]
+                    if stamp[h] != f:
+                        stamp[h] = f
+                        d0 = C[h, 0] - C[f, 0]
+                        d1 = C[h, 1] - C[f, 1]
+                        d2 = C[h, 2] - C[f, 2]
+                        if d0 * d0 + d1 * d1 + d2 * d2 <= radius2:
+                            queue[tail] = h
+                            tail += 1
+            if fill:
+                base = out_ptr[f]
+                out[base:base + tail] = queue[:tail]
+                out[base:base + tail].sort()
+            else:
+                counts[f] = tail
+
+
+radius_rows, radius_rows_serial = _compile(_radius_rows)
+
+
+def _inner_edge_rows(pptr, pidx, aptr, aidx, pairs, bounds, counts, out_ptr, out, fill):
+    """For each patch (a sorted row of ``pidx``): the side-sharing face pairs with both faces in it."""
+    for b in prange(len(bounds) - 1):
+        for g in range(bounds[b], bounds[b + 1]):
+            lo, hi = pptr[g], pptr[g + 1]
+            k = 0
+            base = out_ptr[g] if fill else 0
+            for s in range(lo, hi):
+                a = pidx[s]
+                for t in range(aptr[a], aptr[a + 1]):
+                    e = aidx[t]
+                    other = pairs[e, 1]
+                    if other == a:
+                        continue  # each pair is found from its first face only
+                    # binary search of `other` in the sorted patch
+                    left, right = lo, hi
+                    while left < right:
+                        mid = (left + right) // 2
+                        if pidx[mid] < other:
+                            left = mid + 1
+                        else:
+                            right = mid
+                    if left < hi and pidx[left] == other:
+                        if fill:
+                            out[base + k] = e
+                        k += 1
+            if fill:
+                out[base:base + k].sort()
+            else:
+                counts[g] = k
+
+
+inner_edge_rows, inner_edge_rows_serial = _compile(_inner_edge_rows)
+
+
+# ------------------------------------------------------------------------------ per-iteration kernels
+def _face_centroids(cptr, cidx, X, C):
+    for f in prange(len(cptr) - 1):
+        a, b = cptr[f], cptr[f + 1]
+        s0 = s1 = s2 = 0.0
+        for c in range(a, b):
+            v = cidx[c]
+            s0 += X[v, 0]
+            s1 += X[v, 1]
+            s2 += X[v, 2]
+        k = b - a
+        C[f, 0] = s0 / k
+        C[f, 1] = s1 / k
+        C[f, 2] = s2 / k
+
+
+face_centroids, face_centroids_serial = _compile(_face_centroids)
+
+
+def _vertex_step(vfptr, vfidx, X, C, N, move, out):
+    """x_i + 1/|F_i| sum_f n_f (n_f . (c_f - x_i)) for the vertices that move."""
+    for i in prange(len(vfptr) - 1):
+        a, b = vfptr[i], vfptr[i + 1]
+        x0, x1, x2 = X[i, 0], X[i, 1], X[i, 2]
+        if not move[i] or b == a:
+            out[i, 0], out[i, 1], out[i, 2] = x0, x1, x2
+            continue
+        s0 = s1 = s2 = 0.0
+        for t in range(a, b):
+            f = vfidx[t]
+            n0, n1, n2 = N[f, 0], N[f, 1], N[f, 2]
+            d = n0 * (C[f, 0] - x0) + n1 * (C[f, 1] - x1) + n2 * (C[f, 2] - x2)
+            s0 += n0 * d
+            s1 += n1 * d
+            s2 += n2 * d
+        k = b - a
+        out[i, 0] = x0 + s0 / k
+        out[i, 1] = x1 + s1 / k
+        out[i, 2] = x2 + s2 / k
+
+
+vertex_step, vertex_step_serial = _compile(_vertex_step)
+
+
+def _unit(s0, s1, s2, out, f):
+    L = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    if L > 0:
+        out[f, 0], out[f, 1], out[f, 2] = s0 / L, s1 / L, s2 / L
+    else:
+        out[f, 0] = out[f, 1] = out[f, 2] = 0.0
+
+
+_unit = numba.njit(cache=True, nogil=True, inline="always")(_unit)
+
+
+def _bilateral_pass(ptr, idx, spatial, N, inv2sr, out):
+    """Zheng et al. 2011, local: n_i <- normalise(sum_j spatial_ij exp(-|n_i - n_j|^2 / 2 sr^2) n_j)
+    (``spatial`` = area x spatial Gaussian, per row entry)."""
+    for f in prange(len(ptr) - 1):
+        m0, m1, m2 = N[f, 0], N[f, 1], N[f, 2]
+        s0 = s1 = s2 = 0.0
+        for t in range(ptr[f], ptr[f + 1]):
+            j = idx[t]
+            d0, d1, d2 = m0 - N[j, 0], m1 - N[j, 1], m2 - N[j, 2]
+            w = spatial[t] * np.exp(-(d0 * d0 + d1 * d1 + d2 * d2) * inv2sr)
+            s0 += w * N[j, 0]
+            s1 += w * N[j, 1]
+            s2 += w * N[j, 2]
+        _unit(s0, s1, s2, out, f)
+
+
+bilateral_pass, bilateral_pass_serial = _compile(_bilateral_pass)
+
+
+def _sun_pass(ptr, idx, N, threshold, out):
+    """Sun et al. 2007: n_i <- normalise(sum_j max(0, n_i . n_j - T)^2 n_j)."""
+    for f in prange(len(ptr) - 1):
+        m0, m1, m2 = N[f, 0], N[f, 1], N[f, 2]
+        s0 = s1 = s2 = 0.0
+        for t in range(ptr[f], ptr[f + 1]):
+            j = idx[t]
+            x = m0 * N[j, 0] + m1 * N[j, 1] + m2 * N[j, 2] - threshold
+            if x > 0:
+                w = x * x
+                s0 += w * N[j, 0]
+                s1 += w * N[j, 1]
+                s2 += w * N[j, 2]
+        _unit(s0, s1, s2, out, f)
+
+
+sun_pass, sun_pass_serial = _compile(_sun_pass)
+
+
+def _patch_consistency(pptr, pidx, eptr, eidx, pairs, N, A, H, M):
+    """Zhang et al. 2015 eq. 3 per patch: H = (largest normal difference) x (largest inner-edge
+    saliency) / (sum of inner-edge saliencies + 1e-9), inf without inner edges; and the patch's
+    area-weighted mean normal M."""
+    for g in prange(len(pptr) - 1):
+        lo, hi = pptr[g], pptr[g + 1]
+        big = -1.0
+        s0 = s1 = s2 = 0.0
+        for s in range(lo, hi):
+            i = pidx[s]
+            a0, a1, a2 = N[i, 0], N[i, 1], N[i, 2]
+            w = A[i]
+            s0 += w * a0
+            s1 += w * a1
+            s2 += w * a2
+            for t in range(s + 1, hi):
+                j = pidx[t]
+                d0, d1, d2 = a0 - N[j, 0], a1 - N[j, 1], a2 - N[j, 2]
+                d = d0 * d0 + d1 * d1 + d2 * d2
+                if d > big:
+                    big = d
+        _unit(s0, s1, s2, M, g)
+        top, total = -1.0, 0.0
+        for t in range(eptr[g], eptr[g + 1]):
+            e = eidx[t]
+            p, q = pairs[e, 0], pairs[e, 1]
+            d0, d1, d2 = N[p, 0] - N[q, 0], N[p, 1] - N[q, 1], N[p, 2] - N[q, 2]
+            tv = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            total += tv
+            if tv > top:
+                top = tv
+        if top < 0 or big < 0:
+            H[g] = np.inf
+        else:
+            H[g] = np.sqrt(big) * top / (total + 1e-9)
+
+
+patch_consistency, patch_consistency_serial = _compile(_patch_consistency)
+
+
+def _select_guidance(pptr, pidx, H, M, G):
+    """The guidance normal of face f: the mean normal of the most consistent patch containing f (the
+    first of equal ones in face order)."""
+    for f in prange(len(pptr) - 1):
+        best = np.inf
+        pick = np.int64(f)  # (a parfor index must not be assigned to a variable that changes)
+        for t in range(pptr[f], pptr[f + 1]):
+            h = H[pidx[t]]
+            if h < best:
+                best = h
+                pick = np.int64(pidx[t])
+        G[f, 0] = M[pick, 0]
+        G[f, 1] = M[pick, 1]
+        G[f, 2] = M[pick, 2]
+
+
+select_guidance, select_guidance_serial = _compile(_select_guidance)
+
+
+def _joint_bilateral(ptr, idx, C, N, A, G, inv2ss, inv2sr, out):
+    """n_i <- normalise(sum_j A_j exp(-|c_i - c_j|^2 / 2 ss^2 - |g_i - g_j|^2 / 2 sr^2) n_j)."""
+    for f in prange(len(ptr) - 1):
+        c0, c1, c2 = C[f, 0], C[f, 1], C[f, 2]
+        g0, g1, g2 = G[f, 0], G[f, 1], G[f, 2]
+        s0 = s1 = s2 = 0.0
+        for t in range(ptr[f], ptr[f + 1]):
+            j = idx[t]
+            d0, d1, d2 = c0 - C[j, 0], c1 - C[j, 1], c2 - C[j, 2]
+            e0, e1, e2 = g0 - G[j, 0], g1 - G[j, 1], g2 - G[j, 2]
+            w = A[j] * np.exp(-(d0 * d0 + d1 * d1 + d2 * d2) * inv2ss - (e0 * e0 + e1 * e1 + e2 * e2) * inv2sr)
+            s0 += w * N[j, 0]
+            s1 += w * N[j, 1]
+            s2 += w * N[j, 2]
+        _unit(s0, s1, s2, out, f)
+
+
+joint_bilateral, joint_bilateral_serial = _compile(_joint_bilateral)
+
+
+def cached():
+    """Whether the kernels' machine code is cached on disk (False: compiled in each process)."""
+    return vertex_step._cache.__class__.__name__ != "NullCache"
