@@ -40,6 +40,22 @@ def _blocks(n, nblocks):
 
 
 # ------------------------------------------------------------------------------ neighbourhoods
+@numba.njit(cache=True, nogil=True)
+def _sort_row(a, lo, hi):
+    """Sort ``a[lo:hi]`` in place: insertion sort for the short rows neighbourhoods have (numpy's
+    sort costs more in its call than in its work there)."""
+    if hi - lo > 48:
+        a[lo:hi].sort()
+        return
+    for i in range(lo + 1, hi):
+        x = a[i]
+        j = i - 1
+        while j >= lo and a[j] > x:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = x
+
+
 def _ring_rows(cptr, cidx, vfptr, vfidx, include_self, bounds, counts, out_ptr, out, fill):
     n_faces = len(cptr) - 1
     for b in prange(len(bounds) - 1):
@@ -59,7 +75,7 @@ def _ring_rows(cptr, cidx, vfptr, vfidx, include_self, bounds, counts, out_ptr, 
                             out[base + k] = g
                         k += 1
             if fill:
-                out[base:base + k].sort()
+                _sort_row(out, base, base + k)
             else:
                 counts[f] = k
 
@@ -94,7 +110,7 @@ def _radius_rows(rptr, ridx, C, radius2, bounds, counts, out_ptr, out, fill):
             if fill:
                 base = out_ptr[f]
                 out[base:base + tail] = queue[:tail]
-                out[base:base + tail].sort()
+                _sort_row(out, base, base + tail)
             else:
                 counts[f] = tail
 
@@ -129,12 +145,84 @@ def _inner_edge_rows(pptr, pidx, aptr, aidx, pairs, bounds, counts, out_ptr, out
                             out[base + k] = e
                         k += 1
             if fill:
-                out[base:base + k].sort()
+                _sort_row(out, base, base + k)
             else:
                 counts[g] = k
 
 
 inner_edge_rows, inner_edge_rows_serial = _compile(_inner_edge_rows)
+
+
+def _vertex_faces(cptr, cidx, vfptr, out):
+    """Counting sort of the corners by vertex: ``out[vfptr[v]:vfptr[v + 1]]`` lists the faces at v
+    in increasing order (``vfptr`` from the counts)."""
+    fill = vfptr[:-1].copy()
+    for f in range(len(cptr) - 1):
+        for c in range(cptr[f], cptr[f + 1]):
+            v = cidx[c]
+            out[fill[v]] = f
+            fill[v] += 1
+
+
+vertex_faces = numba.njit(cache=True, nogil=True)(_vertex_faces)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sides(cptr, cidx, g, a, b):
+    """How many sides {a, b} face g has."""
+    g0, g1 = cptr[g], cptr[g + 1]
+    n = 0
+    for e in range(g0, g1):
+        u = cidx[e]
+        w = cidx[e + 1] if e + 1 < g1 else cidx[g0]
+        if (u == a and w == b) or (u == b and w == a):
+            n += 1
+    return n
+
+
+def _side_pairs(cptr, cidx, vfptr, vfidx, counts, out_ptr, out, fill, boundary):
+    """Faces that share a side: row f lists the faces g > f with a side of f (once each, sorted).
+    A side that no other face has (nor f itself twice) marks its ends as boundary vertices."""
+    for f in prange(len(cptr) - 1):
+        a0, a1 = cptr[f], cptr[f + 1]
+        k = 0
+        base = out_ptr[f] if fill else 0
+        for c in range(a0, a1):
+            a = cidx[c]
+            b = cidx[c + 1] if c + 1 < a1 else cidx[a0]
+            if a == b:
+                continue  # a repeated corner is no side
+            shared = _sides(cptr, cidx, f, a, b) > 1
+            last = -1
+            for t in range(vfptr[a], vfptr[a + 1]):
+                g = vfidx[t]
+                if g == f or g == last or _sides(cptr, cidx, g, a, b) == 0:
+                    continue
+                last = g  # a face listed twice at a (a repeated corner) counts once
+                shared = True
+                if g < f:
+                    continue
+                earlier = False  # g shares an earlier side of f too: one pair only
+                for e in range(a0, c):
+                    u = cidx[e]
+                    w = cidx[e + 1]
+                    if u != w and _sides(cptr, cidx, g, u, w) > 0:
+                        earlier = True
+                        break
+                if not earlier:
+                    if fill:
+                        out[base + k] = g
+                    k += 1
+            if not shared and not fill:
+                boundary[a] = True
+                boundary[b] = True
+        if fill:
+            _sort_row(out, base, base + k)
+        else:
+            counts[f] = k
+
+
+side_pairs, side_pairs_serial = _compile(_side_pairs)
 
 
 # ------------------------------------------------------------------------------ per-iteration kernels
@@ -156,29 +244,47 @@ def _face_centroids(cptr, cidx, X, C):
 face_centroids, face_centroids_serial = _compile(_face_centroids)
 
 
-def _vertex_step(vfptr, vfidx, X, C, N, move, out):
-    """x_i + 1/|F_i| sum_f n_f (n_f . (c_f - x_i)) for the vertices that move."""
-    for i in prange(len(vfptr) - 1):
-        a, b = vfptr[i], vfptr[i + 1]
-        x0, x1, x2 = X[i, 0], X[i, 1], X[i, 2]
-        if not move[i] or b == a:
-            out[i, 0], out[i, 1], out[i, 2] = x0, x1, x2
-            continue
-        s0 = s1 = s2 = 0.0
-        for t in range(a, b):
-            f = vfidx[t]
-            n0, n1, n2 = N[f, 0], N[f, 1], N[f, 2]
-            d = n0 * (C[f, 0] - x0) + n1 * (C[f, 1] - x1) + n2 * (C[f, 2] - x2)
-            s0 += n0 * d
-            s1 += n1 * d
-            s2 += n2 * d
-        k = b - a
-        out[i, 0] = x0 + s0 / k
-        out[i, 1] = x1 + s1 / k
-        out[i, 2] = x2 + s2 / k
 
 
-vertex_step, vertex_step_serial = _compile(_vertex_step)
+def _vertex_iterations(cptr, cidx, vfptr, vfidx, N, move, iterations, X, Y, plane):
+    """``iterations`` vertex updates (Sun et al. 2007, eq. 7), ping-ponging between X and Y; returns
+    the array that holds the result. Written as x_i + 1/|F_i| sum_f n_f (d_f - n_f . x_i) with the
+    plane offsets d_f = n_f . c_f (one number per face and iteration, instead of a centroid)."""
+    n_faces = len(cptr) - 1
+    for _ in range(iterations):
+        for f in prange(n_faces):
+            a, b = cptr[f], cptr[f + 1]
+            s0 = s1 = s2 = 0.0
+            for c in range(a, b):
+                v = cidx[c]
+                s0 += X[v, 0]
+                s1 += X[v, 1]
+                s2 += X[v, 2]
+            k = b - a
+            plane[f] = (N[f, 0] * s0 + N[f, 1] * s1 + N[f, 2] * s2) / k
+        for i in prange(len(vfptr) - 1):
+            a, b = vfptr[i], vfptr[i + 1]
+            x0, x1, x2 = X[i, 0], X[i, 1], X[i, 2]
+            if not move[i] or b == a:
+                Y[i, 0], Y[i, 1], Y[i, 2] = x0, x1, x2
+                continue
+            s0 = s1 = s2 = 0.0
+            for t in range(a, b):
+                f = vfidx[t]
+                n0, n1, n2 = N[f, 0], N[f, 1], N[f, 2]
+                d = plane[f] - (n0 * x0 + n1 * x1 + n2 * x2)
+                s0 += n0 * d
+                s1 += n1 * d
+                s2 += n2 * d
+            k = b - a
+            Y[i, 0] = x0 + s0 / k
+            Y[i, 1] = x1 + s1 / k
+            Y[i, 2] = x2 + s2 / k
+        X, Y = Y, X
+    return X
+
+
+vertex_iterations, vertex_iterations_serial = _compile(_vertex_iterations)
 
 
 def _unit(s0, s1, s2, out, f):
@@ -311,4 +417,4 @@ joint_bilateral, joint_bilateral_serial = _compile(_joint_bilateral)
 
 def cached():
     """Whether the kernels' machine code is cached on disk (False: compiled in each process)."""
-    return vertex_step._cache.__class__.__name__ != "NullCache"
+    return vertex_iterations._cache.__class__.__name__ != "NullCache"

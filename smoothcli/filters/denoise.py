@@ -99,13 +99,13 @@ class Parameter:
         if ok and self.kind is int:
             ok = float(value).is_integer()
         if ok:
-            value = self.kind(value)
-            ok = math.isfinite(value) and (value > self.low if self.low_open else value >= self.low) \
-                and (value < self.high if self.high_open else value <= self.high)
+            x = self.kind(value)
+            ok = math.isfinite(x) and (x > self.low if self.low_open else x >= self.low) \
+                and (x < self.high if self.high_open else x <= self.high)
         if not ok:
             kind = "an integer" if self.kind is int else "a number"
             raise ParameterError(f"{self.name} must be {kind} with {self.range_text()}, got {value!r}")
-        return value
+        return x
 
 
 METHODS = ("guided", "bilateral", "sun")
@@ -165,6 +165,7 @@ ENV_BACKEND = "SMOOTHCLI_BACKEND"
 # code, or compiling it when there is no cache yet; and what numpy costs per face and normal
 # iteration beyond them (s), by method (measured on the 2-core machine, rounded to be safe).
 _LOAD_COST, _COMPILE_COST = 0.8, 20.0
+_MIN_FACES_LOADED = 2000
 _NUMPY_COST_PER_FACE = {"guided": 6e-6, "bilateral": 1.0e-6, "sun": 1.0e-6, "vertex": 0.25e-6}
 
 
@@ -274,8 +275,10 @@ def choose_backend(n_faces, method=DEFAULT_METHOD, normal_iterations=20, vertex_
         raise ParameterError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
     if mode in ("numpy", "scipy") or not _numba_installed():
         return "numpy"
-    if mode == "numba" or _Kernels.module is not None:
+    if mode == "numba":
         return "numba"
+    if _Kernels.module is not None:  # loaded already: worth it beyond the tiniest meshes
+        return "numba" if n_faces >= _MIN_FACES_LOADED else "numpy"
     vertex_passes = vertex_iterations * (normal_iterations if method == "guided" else 1)
     work = n_faces * (_NUMPY_COST_PER_FACE[method] * normal_iterations
                       + _NUMPY_COST_PER_FACE["vertex"] * vertex_passes)
@@ -392,7 +395,39 @@ def _faces_as_csr(faces):
     return ptr, np.concatenate(rows)
 
 
-def face_topology(faces, n_vertices) -> FaceTopology:
+def _sides_numpy(ptr, corners, n, m):
+    """Vertex-face lists, side-sharing face pairs and boundary vertices, with numpy sorts."""
+    owner = _csr_rows(ptr)
+    vertex_faces = owner[np.argsort(corners, kind="stable")]  # each vertex's faces in increasing order
+    nxt = np.arange(len(corners), dtype=np.int64) + 1
+    nxt[ptr[1:] - 1] = ptr[:-1]
+    a, b = corners, corners[nxt]
+    keep = a != b  # a repeated corner is no side
+    lo, hi, side_face = np.minimum(a, b)[keep], np.maximum(a, b)[keep], owner[keep]
+    key = lo * n + hi
+    o = np.argsort(key, kind="stable")
+    key, side_face = key[o], side_face[o]
+    boundary = np.zeros(n, dtype=bool)
+    pairs = np.zeros((0, 2), dtype=np.int64)
+    if len(key):
+        start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        count = np.diff(np.r_[start, len(key)])
+        single = key[start[count == 1]]
+        boundary[single // n] = True
+        boundary[single % n] = True
+        two = start[count == 2]
+        parts = [np.stack([side_face[two], side_face[two + 1]], axis=1)]
+        for s, c in zip(start[count > 2], count[count > 2], strict=True):  # non-manifold sides (rare)
+            i, j = np.triu_indices(c, 1)
+            parts.append(np.stack([side_face[s + i], side_face[s + j]], axis=1))
+        pairs = np.sort(np.concatenate(parts), axis=1)
+        pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+        keys = np.unique(pairs[:, 0] * m + pairs[:, 1])
+        pairs = np.stack([keys // m, keys % m], axis=1)
+    return vertex_faces, pairs, boundary
+
+
+def face_topology(faces, n_vertices, backend=None) -> FaceTopology:
     """Build the :class:`FaceTopology` of polygon faces over ``n_vertices`` vertices.
 
     Parameters
@@ -400,6 +435,8 @@ def face_topology(faces, n_vertices) -> FaceTopology:
     faces : (m, k) int array with k >= 3, list of index sequences (polygons; 2-corner cells, curve
         segments, are ignored), or :class:`smoothcli.mesh.cells.Cells`
     n_vertices : int
+    backend : {None, 'numba', 'numpy'}
+        None: by size (see :func:`choose_backend`); both give the same topology.
 
     Returns
     -------
@@ -419,40 +456,31 @@ def face_topology(faces, n_vertices) -> FaceTopology:
     [0, 1]
     """
     ptr, corners = _faces_as_csr(faces)
-    n = int(n_vertices)
-    m = len(ptr) - 1
+    _check_indices(corners, int(n_vertices))
+    return _topology(ptr, corners, int(n_vertices), backend)
+
+
+def _check_indices(corners, n):
     if len(corners) and (corners.min() < 0 or corners.max() >= n):
         bad = corners.min() if corners.min() < 0 else corners.max()
         raise ParameterError(f"face index {bad} is out of range for {n} vertices (valid 0..{n - 1})")
-    owner = _csr_rows(ptr)
-    order = np.argsort(corners, kind="stable")  # each vertex's faces in increasing order
-    vertex_faces = owner[order]
-    vertex_ptr = _ptr(corners[order], n) if n else np.zeros(1, dtype=np.int64)
-    # sides: each corner to the next one of its face
-    nxt = np.arange(len(corners), dtype=np.int64) + 1
-    nxt[ptr[1:] - 1] = ptr[:-1]
-    a, b = corners, corners[nxt]
-    keep = a != b  # a repeated corner is no side
-    lo, hi, side_face = np.minimum(a, b)[keep], np.maximum(a, b)[keep], owner[keep]
-    key = lo * n + hi
-    o = np.argsort(key, kind="stable")
-    key, side_face = key[o], side_face[o]
-    boundary = np.zeros(n, dtype=bool)
-    pairs = np.zeros((0, 2), dtype=np.int64)
-    if len(key):
-        start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        count = np.diff(np.r_[start, len(key)])
-        single = key[start[count == 1]]
-        boundary[single // n] = True
-        boundary[single % n] = True
-        parts = [np.stack([side_face[start[count == 2]], side_face[start[count == 2] + 1]], axis=1)]
-        for s, c in zip(start[count > 2], count[count > 2], strict=True):  # non-manifold sides (rare): every pair
-            i, j = np.triu_indices(c, 1)
-            parts.append(np.stack([side_face[s + i], side_face[s + j]], axis=1))
-        pairs = np.sort(np.concatenate(parts), axis=1)
-        pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-        if len(pairs):
-            pairs = np.unique(pairs, axis=0)
+
+
+def _topology(ptr, corners, n, backend):
+    m = len(ptr) - 1
+    counts = np.bincount(corners, minlength=n) if n else np.zeros(0, dtype=np.int64)
+    vertex_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=vertex_ptr[1:])
+    be = _backend_for(backend, m)
+    if be.module is not None:
+        vertex_faces = np.empty(len(corners), dtype=np.int64)
+        be.module.vertex_faces(ptr, corners, vertex_ptr, vertex_faces)
+        boundary = np.zeros(n, dtype=bool)
+        rows_ptr, other = _build_rows(be, "side_pairs", m, ptr, corners, vertex_ptr, vertex_faces,
+                                      boundary=boundary)
+        pairs = np.stack([_csr_rows(rows_ptr), other], axis=1)
+    else:
+        vertex_faces, pairs, boundary = _sides_numpy(ptr, corners, n, m)
     ends = pairs.ravel()
     o = np.argsort(ends, kind="stable")
     pair_ids = (o // 2).astype(np.int64)
@@ -460,17 +488,18 @@ def face_topology(faces, n_vertices) -> FaceTopology:
     return FaceTopology(n, m, ptr, corners, vertex_ptr, vertex_faces, pairs, pair_ptr, pair_ids, boundary)
 
 
-def _build_rows(backend, kernel, n_rows, *args):
+def _build_rows(backend, kernel, n_rows, *args, boundary=None):
     """Run a count-then-fill neighbourhood kernel: ``(ptr, idx)``."""
     k = backend.kernel(kernel)
-    bounds = backend.blocks(n_rows)
     counts = np.zeros(n_rows, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int64)
-    k(*args, bounds, counts, dummy, dummy, False)
+    extra = () if boundary is None else (boundary,)
+    head = args if boundary is not None else args + (backend.blocks(n_rows),)
+    k(*head, counts, dummy, dummy, False, *extra)
     ptr = np.zeros(n_rows + 1, dtype=np.int64)
     np.cumsum(counts, out=ptr[1:])
     idx = np.empty(ptr[-1], dtype=np.int64)
-    k(*args, bounds, counts, ptr, idx, True)
+    k(*head, counts, ptr, idx, True, *extra)
     return ptr, idx
 
 
@@ -672,14 +701,14 @@ def face_normals_areas(V, topo: FaceTopology, faces=None):
 
 def mean_adjacent_distance(centroids, topo: FaceTopology) -> float:
     """Mean distance between the centroids of faces that share a side: the length unit of
-    ``sigma_s`` and ``radius``. Without side-sharing faces, the mean distance from each face's
-    centroid to its corners (so that the unit still scales with the mesh).
+    ``sigma_s`` and ``radius``; 0 when no faces share a side (a triangle soup, whose normals the
+    filters then leave as they are).
 
     Examples
     --------
     >>> V = np.array([[0., 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
     >>> t = face_topology(np.array([[0, 1, 2], [0, 2, 3]]), 4)
-    >>> round(mean_adjacent_distance(face_centroids(V, t), t), 12) == round(np.sqrt(2) / 3, 12)
+    >>> bool(np.isclose(mean_adjacent_distance(face_centroids(V, t), t), np.sqrt(2) / 3))
     True
     """
     C = np.asarray(centroids, dtype=np.float64)
@@ -952,16 +981,10 @@ def vertex_update(V, topo: FaceTopology, normals, iterations, moving=None, backe
     be = _backend_for(backend, topo.n_faces)
     count = np.diff(topo.vertex_ptr)
     move = count > 0 if moving is None else (np.asarray(moving, dtype=bool) & (count > 0))
-    k = be.kernel("vertex_step")
+    k = be.kernel("vertex_iterations")
     if k is not None:
-        C = np.empty((topo.n_faces, 3))
-        kc = be.kernel("face_centroids")
-        out = np.empty_like(X)
-        for _ in range(int(iterations)):
-            kc(topo.corner_ptr, topo.corners, X, C)
-            k(topo.vertex_ptr, topo.vertex_faces, X, C, N, move, out)
-            X, out = out, X
-        return X
+        return k(topo.corner_ptr, topo.corners, topo.vertex_ptr, topo.vertex_faces, N, move, int(iterations), X,
+                 np.empty_like(X), np.empty(topo.n_faces))
     owner = topo.corner_faces
     Nc = N[owner]
     rows = np.flatnonzero(move)
@@ -1200,6 +1223,8 @@ def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, bou
     k, risk, X, Xp = max((r for r in results if r[1] <= best + tol), key=lambda r: r[0])
     if blend_given is not None:
         return _Selection(k, blend_given, X, risk)
+    if smoothed is None:
+        smoothed = lowpass(Y, setup.faces, boundary, pinned)
     low = [smoothed] + [lowpass(Y0, setup.faces, boundary, pinned) for Y0 in inputs[1:]]
     risks = []
     for a in np.round(np.linspace(0.0, 1.0, 11), 1):
@@ -1208,6 +1233,51 @@ def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, bou
     least = min(r for _, r in risks)
     a = min(a for a, r in risks if r <= least + tol)
     return _Selection(k, float(a), (1 - a) * X + a * smoothed if a else X, least)
+
+
+def _sample(V, topo, target, rings=3):
+    """A sample of about ``target`` faces for choosing the parameters of a big mesh: the faces whose
+    centroids fall in some cells of a grid over the bounding box (cells of about ``target / 8``
+    faces, taken in the order of a hash of their grid coordinates, so the sample follows the
+    geometry, not the numbering). Returns the sample's vertices (indices into V), its topology, and
+    the weight of each of its vertices in the risk: 0 within ``rings`` rings of a cut.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> s = trimesh.creation.icosphere(subdivisions=5)
+    >>> keep, sub, w = _sample(s.vertices, face_topology(s.faces, len(s.vertices)), 8000)
+    >>> 8000 <= sub.n_faces < 10000, bool(0.2 < w.mean() < 0.9)
+    (True, True)
+    """
+    C = face_centroids(V, topo, backend=_Backend(False))
+    N, A = face_normals_areas(V, topo)
+    lo = V.min(axis=0)
+    size = math.sqrt(max(A.sum(), 1e-300) / topo.n_faces * target / 8 / 1.5)
+    cell = np.floor((C - lo) / size).astype(np.int64)
+    cell -= cell.min(axis=0)
+    dims = cell.max(axis=0) + 1
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    cells, count = np.unique(key, return_counts=True)
+    with np.errstate(over="ignore"):
+        h = (cells.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
+    order = np.argsort(h, kind="stable")
+    taken = cells[order[:int(np.searchsorted(np.cumsum(count[order]), target)) + 1]]
+    faces = np.flatnonzero(np.isin(key, taken))
+    sizes = np.diff(topo.corner_ptr)[faces]
+    corners = topo.corners[_ranges(topo.corner_ptr[faces], sizes)]
+    keep, local = np.unique(corners, return_inverse=True)
+    ptr = np.zeros(len(faces) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=ptr[1:])
+    sub = face_topology([local[a:b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
+                        if not np.all(sizes == 3) else local.reshape(-1, 3), len(keep))
+    cut = sub.boundary & ~topo.boundary[keep]
+    owner = sub.corner_faces
+    for _ in range(rings):
+        touched = np.bincount(owner, weights=cut[sub.corners].astype(np.float64), minlength=sub.n_faces) > 0
+        cut = cut.copy()
+        cut[sub.corners[touched[owner]]] = True
+    return keep, sub, (~cut).astype(np.float64)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -1338,16 +1408,29 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
     given = {"normal_iterations": normal_iterations, "vertex_iterations": vertex_iterations, "sigma_s": sigma_s,
              "sigma_r": sigma_r, "radius": radius, "threshold": threshold, "blend": blend}
     denoise_parameters(method, defaults, **given)  # bad values fail before any work
-    V = np.asarray(vertices, dtype=np.float64)
-    if V.ndim != 2:
-        raise ParameterError(f"vertices must be an (n, 3) array, got shape {V.shape}")
-    topo = faces if isinstance(faces, FaceTopology) else face_topology(faces, len(V))
-    if topo.n_faces == 0:
+    V0 = np.asarray(vertices, dtype=np.float64)
+    if V0.ndim != 2:
+        raise ParameterError(f"vertices must be an (n, 3) array, got shape {V0.shape}")
+    ptr0, corners0 = _faces_as_csr(faces)
+    _check_indices(corners0, len(V0))
+    if len(ptr0) == 1:
         raise InputError(None, "has no faces (a curve or points): denoise needs a surface; use taubin for curves")
-    if V.shape[1] != 3:
-        raise InputError(None, f"denoise needs 3D vertices, got {V.shape[1]}D")
-    if not np.isfinite(V).all():
+    if V0.shape[1] != 3:
+        raise InputError(None, f"denoise needs 3D vertices, got {V0.shape[1]}D")
+    if not np.isfinite(V0).all():
         raise InputError(None, "NaN or infinite vertex coordinates")
+    # Work in a spatial order of vertices and faces: the kernels then read memory that lies close
+    # together, and the sums no longer depend on how the file numbered its vertices.
+    order = _spatial_order(V0)
+    rank = np.empty(len(V0), dtype=np.int64)
+    rank[order] = np.arange(len(V0), dtype=np.int64)
+    V = V0[order]
+    sizes0 = np.diff(ptr0)
+    forder = _spatial_order(np.add.reduceat(V0[corners0], ptr0[:-1], axis=0) / sizes0[:, None])
+    sizes = sizes0[forder]
+    ptr = np.zeros(len(sizes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=ptr[1:])
+    topo = _topology(ptr, rank[corners0[_ranges(ptr0[:-1][forder], sizes)]], len(V), backend)
     moving = np.ones(len(V), dtype=bool)
     if boundary == "fixed":
         moving &= ~topo.boundary
@@ -1357,6 +1440,7 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
         if len(pins) and (pins[0] < 0 or pins[-1] >= len(V)):
             bad = pins[0] if pins[0] < 0 else pins[-1]
             raise ParameterError(f"pinned vertex {bad} is out of range for {len(V)} vertices (valid 0..{len(V) - 1})")
+        pins = np.sort(rank[pins])
         moving[pins] = False
     faces_in = _faces_of(topo)
     noise = smoothed = normals = sigma = None
@@ -1378,9 +1462,18 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
             X = (1 - chosen.blend) * X + chosen.blend * smoothed
     else:
         counts = _candidate_counts(method, normal_iterations, top)
-        chosen = _select(method, V, topo, setup, p, moving, be, sigma, normals, smoothed, boundary, pins, counts,
-                         p["blend"])
-        X = chosen.X
+        if topo.n_faces <= SAMPLE_FACES:
+            chosen = _select(method, V, topo, setup, p, moving, be, sigma, normals, smoothed, boundary, pins, counts,
+                             p["blend"])
+            X = chosen.X
+        else:  # choose on a sample, then one run of the whole mesh with the choice
+            keep, sub, weight = _sample(V, topo, SAMPLE_FACES)
+            chosen = _select(method, V[keep], sub, _Setup(method, V[keep], sub, p, be), p, moving[keep], be, sigma,
+                             normals[keep], None, boundary, None, counts, p["blend"], weight)
+            k = chosen.iterations
+            X = next(x for i, x in _trace(method, V, topo, setup, p, moving, be, (k,)) if i == k)
+            if chosen.blend:
+                X = (1 - chosen.blend) * X + chosen.blend * smoothed
     _progress(callback, 2, 2)
     if report is not None:
         report.update(p)
@@ -1389,7 +1482,30 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
             report["noise"] = noise
             known = chosen.risk is not None and h > 0
             report["sure_rms"] = float(np.sqrt(max(chosen.risk, 0.0)) / h) if known else None
-    return X if X is not V else V.copy()
+    return X[rank]
+
+
+def _spatial_order(P):
+    """Indices that sort the points ``P`` along a Morton (Z-order) curve over their bounding box
+    (2^21 steps a side; points in one step keep their order): near points get near indices,
+    whatever order they came in.
+
+    Examples
+    --------
+    >>> _spatial_order(np.array([[1., 1, 1], [0, 0, 0], [1, 0, 0]])).tolist()
+    [1, 2, 0]
+    """
+    lo = P.min(axis=0)
+    span = float(np.max(P.max(axis=0) - lo))
+    q = np.floor((P - lo) * ((2 ** 21 - 1) / span if span > 0 else 0.0)).astype(np.uint64)
+    code = np.zeros(len(P), dtype=np.uint64)
+    for axis in range(3):
+        x = q[:, axis] & np.uint64(0x1FFFFF)
+        for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+        code |= x << np.uint64(axis)
+    return np.argsort(code, kind="stable")
 
 
 def _progress(callback, i, n):
