@@ -256,12 +256,14 @@ class _Backend:
         return self.module._blocks(n, max(1, self.threads))
 
 
-def choose_backend(n_faces, method=DEFAULT_METHOD, normal_iterations=20, vertex_iterations=10, backend=None):
+def choose_backend(n_faces, method=DEFAULT_METHOD, normal_iterations=20, vertex_iterations=10, backend=None,
+                   runs=1):
     """``'numba'`` or ``'numpy'``: the back end a :func:`denoise` call of that size uses.
 
     ``backend`` forces one (``'numba'`` falls back to numpy when numba is missing); otherwise the
     ``SMOOTHCLI_BACKEND`` environment variable, otherwise the kernels load when numpy's estimated
-    time exceeds their one-off cost (about 0.8 s with a cache, 20 s to compile the first time).
+    time for ``runs`` runs of the method exceeds their one-off cost (about 0.8 s with a cache, 20 s
+    to compile the first time).
 
     Examples
     --------
@@ -280,8 +282,8 @@ def choose_backend(n_faces, method=DEFAULT_METHOD, normal_iterations=20, vertex_
     if _Kernels.module is not None:  # loaded already: worth it beyond the tiniest meshes
         return "numba" if n_faces >= _MIN_FACES_LOADED else "numpy"
     vertex_passes = vertex_iterations * (normal_iterations if method == "guided" else 1)
-    work = n_faces * (_NUMPY_COST_PER_FACE[method] * normal_iterations
-                      + _NUMPY_COST_PER_FACE["vertex"] * vertex_passes)
+    work = runs * n_faces * (_NUMPY_COST_PER_FACE[method] * normal_iterations
+                             + _NUMPY_COST_PER_FACE["vertex"] * vertex_passes)
     cost = _LOAD_COST if _cache_present() else _COMPILE_COST
     return "numba" if work > 2 * cost else "numpy"
 
@@ -814,33 +816,42 @@ def sun_normals(normals, rings, threshold, iterations=1, backend=None):
     return N
 
 
-def _patch_max_difference(ptr, idx, N, chunk=1 << 21):
-    """Largest |n_i - n_j| over the pairs of each CSR row (-1 for a row of one face), in chunks."""
+def _patch_pairs(ptr, idx, chunk=1 << 21):
+    """The face pairs of each CSR row, in chunks of about ``chunk`` pairs: a list of
+    ``(rows, starts, fi, fj)`` with the rows that have pairs, where each one's pairs start, and the
+    pairs' faces."""
     m = len(ptr) - 1
-    big = np.full(m, -1.0)
     sizes = np.diff(ptr)
-    cost = np.cumsum(sizes * (sizes - 1) // 2)
-    start = 0
+    per_row = sizes * (sizes - 1) // 2
+    cost = np.cumsum(per_row)
+    out, start = [], 0
     while start < m:
         stop = int(np.searchsorted(cost, (cost[start - 1] if start else 0) + chunk, side="right"))
         stop = min(max(stop, start + 1), m)
         pos = np.arange(ptr[start], ptr[stop], dtype=np.int64)
-        row_end = np.repeat(ptr[start + 1:stop + 1], sizes[start:stop])
-        later = row_end - pos - 1
-        i = np.repeat(pos, later)
-        j = _ranges(pos + 1, later)
-        if len(i):
-            d = N[idx[i]] - N[idx[j]]
-            d2 = np.einsum("ij,ij->i", d, d)
-            row = np.repeat(np.repeat(np.arange(start, stop), sizes[start:stop]), later)
-            np.maximum.at(big, row, d2)
+        later = np.repeat(ptr[start + 1:stop + 1], sizes[start:stop]) - pos - 1
+        fi, fj = idx[np.repeat(pos, later)], idx[_ranges(pos + 1, later)]
+        rows = np.arange(start, stop)[per_row[start:stop] > 0]
+        starts = np.zeros(len(rows), dtype=np.int64)
+        np.cumsum(per_row[rows][:-1], out=starts[1:])
+        out.append((rows, starts, fi, fj))
         start = stop
+    return out
+
+
+def _patch_max_difference(ptr, idx, N, chunks=None):
+    """Largest |n_i - n_j| over the pairs of each CSR row (-1 for a row of one face)."""
+    big = np.full(len(ptr) - 1, -1.0)
+    for rows, starts, fi, fj in _patch_pairs(ptr, idx) if chunks is None else chunks:
+        if len(rows):
+            d = N[fi] - N[fj]
+            big[rows] = np.maximum.reduceat(np.einsum("ij,ij->i", d, d), starts)
     has = big >= 0
     big[has] = np.sqrt(big[has])
     return big
 
 
-def patch_consistency(normals, areas, patches, inner_edges, pairs, backend=None):
+def patch_consistency(normals, areas, patches, inner_edges, pairs, backend=None, patch_pairs=None):
     """Zhang et al. 2015's patch consistency H and each patch's mean normal.
 
     ``H = max_{i,j in P} |n_i - n_j| * max_{e in E_P} phi(e) / (sum_{e in E_P} phi(e) + 1e-9)`` with
@@ -872,7 +883,7 @@ def patch_consistency(normals, areas, patches, inner_edges, pairs, backend=None)
         H, M = np.empty(m), np.empty((m, 3))
         k(pptr, pidx, eptr, eidx, pairs, N, A, H, M)
         return H, M
-    big = _patch_max_difference(pptr, pidx, N)
+    big = _patch_max_difference(pptr, pidx, N, patch_pairs)
     M = _unit_rows(_row_sums(pptr, A[pidx], N, pidx))
     d = N[pairs[:, 0]] - N[pairs[:, 1]]
     tv = np.sqrt(np.einsum("ij,ij->i", d, d))[eidx]
@@ -886,7 +897,7 @@ def patch_consistency(normals, areas, patches, inner_edges, pairs, backend=None)
     return H, M
 
 
-def guidance_normals(normals, areas, patches, inner_edges, pairs, backend=None):
+def guidance_normals(normals, areas, patches, inner_edges, pairs, backend=None, patch_pairs=None):
     """Zhang et al. 2015's guidance: for each face, the mean normal of the most consistent patch
     (smallest :func:`patch_consistency` H) among the patches that contain it.
 
@@ -900,7 +911,7 @@ def guidance_normals(normals, areas, patches, inner_edges, pairs, backend=None):
     """
     pptr, pidx = patches
     be = _backend_for(backend, len(pptr) - 1)
-    H, M = patch_consistency(normals, areas, patches, inner_edges, pairs, backend=be)
+    H, M = patch_consistency(normals, areas, patches, inner_edges, pairs, backend=be, patch_pairs=patch_pairs)
     k = be.kernel("select_guidance")
     if k is not None:
         G = np.empty_like(M)
@@ -1071,6 +1082,11 @@ def noise_level(V, faces, smoothed=None):
     return sigma, normals
 
 
+def _n_probes(n_vertices):
+    """SURE probes: more where they are cheap (a single probe's estimate is noisier on small meshes)."""
+    return int(min(4, max(1, round(20_000 / max(n_vertices, 1)))))
+
+
 def _probe_signs(V, n_probes, seed=20150):
     """Random signs (n_probes, n) that follow the vertices, not their order: drawn in the
     lexicographic order of the coordinates, so a renumbered mesh gets the same probe."""
@@ -1141,6 +1157,9 @@ class _Setup:
             self.inner = patch_inner_edges(topo, self.patches, backend=be)
             self.near = radius_neighbourhoods(topo, C, p["radius"] * mean_adjacent_distance(C, topo), rings=rings,
                                               backend=be)
+            sizes = np.diff(self.patches[0])
+            small = int((sizes * (sizes - 1) // 2).sum()) <= 4_000_000
+            self.patch_pairs = _patch_pairs(*self.patches) if be.module is None and small else None
         elif method == "bilateral":
             self.rings = ring_neighbourhoods(topo, include_self=False, backend=be)
         else:
@@ -1157,7 +1176,8 @@ def _trace(method, Y, topo, setup, p, moving, be, counts):
         for it in range(1, counts[-1] + 1):
             C = face_centroids(X, topo, backend=be)
             N, A = face_normals_areas(X, topo, setup.faces)
-            G = guidance_normals(N, A, setup.patches, setup.inner, topo.pairs, backend=be)
+            G = guidance_normals(N, A, setup.patches, setup.inner, topo.pairs, backend=be,
+                                 patch_pairs=setup.patch_pairs)
             sigma_s = p["sigma_s"] * mean_adjacent_distance(C, topo)
             if sigma_s > 0:
                 N = joint_bilateral_normals(N, C, A, G, setup.near, sigma_s, p["sigma_r"], backend=be)
@@ -1200,10 +1220,8 @@ def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, bou
     """Run the candidates on ``Y`` and on probes ``Y + delta b n`` in lockstep; keep the count, then
     the blend with the low-pass, of least estimated risk (within :data:`SURE_TOLERANCE` the one that
     smooths more)."""
-    n = len(Y)
-    n_probes = int(min(4, max(1, round(20_000 / max(n, 1)))))  # more probes where they are cheap
     delta = PROBE_STEP * sigma
-    probes = _probe_signs(Y, n_probes)
+    probes = _probe_signs(Y, _n_probes(len(Y)))
     inputs = [Y] + [Y + delta * b[:, None] * normals for b in probes]
     tol = SURE_TOLERANCE * sigma * sigma
     traces = [_trace(method, X0, topo, setup, p, moving, be, counts) for X0 in inputs]
@@ -1451,7 +1469,10 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
         noise = sigma / h if h > 0 else 0.0
     p = denoise_parameters(method, defaults, noise=noise, **given)
     top = p["normal_iterations"]
-    be = _Backend(choose_backend(topo.n_faces, method, top, p["vertex_iterations"], backend) == "numba")
+    runs = 1  # the runs SURE adds: one a probe, on the mesh or its sample
+    if defaults == "mesh":
+        runs += _n_probes(min(len(V), SAMPLE_FACES // 2)) + (topo.n_faces > SAMPLE_FACES)
+    be = _Backend(choose_backend(topo.n_faces, method, top, p["vertex_iterations"], backend, runs) == "numba")
     setup = _Setup(method, V, topo, p, be)
     _progress(callback, 0, 2)
     if defaults == "literature" or sigma == 0 or not moving.any():
@@ -1474,6 +1495,7 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
             X = next(x for i, x in _trace(method, V, topo, setup, p, moving, be, (k,)) if i == k)
             if chosen.blend:
                 X = (1 - chosen.blend) * X + chosen.blend * smoothed
+    X[~moving] = V[~moving]  # exactly: a blend of two equal numbers may differ in the last bit
     _progress(callback, 2, 2)
     if report is not None:
         report.update(p)
