@@ -279,8 +279,8 @@ def choose_backend(n_faces, method=DEFAULT_METHOD, normal_iterations=20, vertex_
         return "numpy"
     if mode == "numba":
         return "numba"
-    if _Kernels.module is not None:  # loaded already: worth it beyond the tiniest meshes
-        return "numba" if n_faces >= _MIN_FACES_LOADED else "numpy"
+    if _Kernels.module is not None:  # loaded already: worth it beyond the tiniest jobs
+        return "numba" if n_faces * runs >= _MIN_FACES_LOADED else "numpy"
     vertex_passes = vertex_iterations * (normal_iterations if method == "guided" else 1)
     work = runs * n_faces * (_NUMPY_COST_PER_FACE[method] * normal_iterations
                              + _NUMPY_COST_PER_FACE["vertex"] * vertex_passes)
@@ -1084,16 +1084,13 @@ def noise_level(V, faces, smoothed=None):
 
 def _n_probes(n_vertices):
     """SURE probes: more where they are cheap (a single probe's estimate is noisier on small meshes)."""
-    return int(min(4, max(1, round(20_000 / max(n_vertices, 1)))))
+    return int(min(8, max(1, round(40_000 / max(n_vertices, 1)))))
 
 
-def _probe_signs(V, n_probes, seed=20150):
-    """Random signs (n_probes, n) that follow the vertices, not their order: drawn in the
-    lexicographic order of the coordinates, so a renumbered mesh gets the same probe."""
-    rank = np.empty(len(V), dtype=np.int64)
-    rank[np.lexsort((V[:, 2], V[:, 1], V[:, 0]))] = np.arange(len(V))
-    rng = np.random.default_rng(seed)
-    return rng.choice(np.array([-1.0, 1.0]), size=(n_probes, len(V)))[:, rank]
+def _probe_signs(n_vertices, n_probes, seed=20150):
+    """Random signs (n_probes, n) for the SURE probes, drawn in vertex order: :func:`denoise` works
+    in a spatial order of the vertices, so the probe follows the geometry, not the file's numbering."""
+    return np.random.default_rng(seed).choice(np.array([-1.0, 1.0]), size=(n_probes, n_vertices))
 
 
 def sure_risk(X, Y, normals, sigma, probes, probe_outputs, delta, weight=None):
@@ -1211,8 +1208,9 @@ def _candidate_counts(method, given, top):
 class _Selection:
     """The parameters SURE chose, with the chosen output when the whole mesh was the sample."""
 
-    def __init__(self, iterations, blend, X=None, risk=None):
+    def __init__(self, iterations, blend, X=None, risk=None, candidates=()):
         self.iterations, self.blend, self.X, self.risk = iterations, blend, X, risk
+        self.candidates = list(candidates)  # (normal iterations, estimated risk) tried
 
 
 def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, boundary, pinned, counts,
@@ -1221,7 +1219,7 @@ def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, bou
     the blend with the low-pass, of least estimated risk (within :data:`SURE_TOLERANCE` the one that
     smooths more)."""
     delta = PROBE_STEP * sigma
-    probes = _probe_signs(Y, _n_probes(len(Y)))
+    probes = _probe_signs(len(Y), _n_probes(len(Y)))
     inputs = [Y] + [Y + delta * b[:, None] * normals for b in probes]
     tol = SURE_TOLERANCE * sigma * sigma
     traces = [_trace(method, X0, topo, setup, p, moving, be, counts) for X0 in inputs]
@@ -1240,7 +1238,10 @@ def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, bou
                 break  # rising for good: more smoothing only erodes the shape
     k, risk, X, Xp = max((r for r in results if r[1] <= best + tol), key=lambda r: r[0])
     if blend_given is not None:
-        return _Selection(k, blend_given, X, risk)
+        if blend_given:
+            X = (1 - blend_given) * X + blend_given * (lowpass(Y, setup.faces, boundary, pinned) if smoothed is None
+                                                        else smoothed)
+        return _Selection(k, blend_given, X, risk, [(r[0], r[1]) for r in results])
     if smoothed is None:
         smoothed = lowpass(Y, setup.faces, boundary, pinned)
     low = [smoothed] + [lowpass(Y0, setup.faces, boundary, pinned) for Y0 in inputs[1:]]
@@ -1250,7 +1251,7 @@ def _select(method, Y, topo, setup, p, moving, be, sigma, normals, smoothed, bou
         risks.append((a, sure_risk(mixed[0], Y, normals, sigma, probes, mixed[1:], delta, weight)))
     least = min(r for _, r in risks)
     a = min(a for a, r in risks if r <= least + tol)
-    return _Selection(k, float(a), (1 - a) * X + a * smoothed if a else X, least)
+    return _Selection(k, float(a), (1 - a) * X + a * smoothed if a else X, least, [(r[0], r[1]) for r in results])
 
 
 def _sample(V, topo, target, rings=3):
@@ -1330,6 +1331,10 @@ def denoise_parameters(method=DEFAULT_METHOD, defaults="mesh", noise=None, **giv
     if defaults not in DEFAULTS:
         raise ParameterError(f"defaults must be one of {', '.join(DEFAULTS)}, got {defaults!r}")
     out = {}
+    for name, value in given.items():
+        if value is not None and method not in PARAMETERS[name].literature:
+            takers = " or ".join(m for m in METHODS if m in PARAMETERS[name].literature)
+            raise ParameterError(f"{name} applies to method {takers} only, not {method}")
     for name, p in PARAMETERS.items():
         if method not in p.literature:
             continue
@@ -1449,7 +1454,7 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
     ptr = np.zeros(len(sizes) + 1, dtype=np.int64)
     np.cumsum(sizes, out=ptr[1:])
     topo = _topology(ptr, rank[corners0[_ranges(ptr0[:-1][forder], sizes)]], len(V), backend)
-    moving = np.ones(len(V), dtype=bool)
+    moving = np.diff(topo.vertex_ptr) > 0  # vertices in no face never move
     if boundary == "fixed":
         moving &= ~topo.boundary
     pins = None
@@ -1475,7 +1480,7 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
     be = _Backend(choose_backend(topo.n_faces, method, top, p["vertex_iterations"], backend, runs) == "numba")
     setup = _Setup(method, V, topo, p, be)
     _progress(callback, 0, 2)
-    if defaults == "literature" or sigma == 0 or not moving.any():
+    if defaults == "literature" or not sigma or not moving.any():
         X = next(x for k, x in _trace(method, V, topo, setup, p, moving, be, (top,)) if k == top)
         chosen = _Selection(top, p["blend"] or 0.0, None)
         if chosen.blend:
@@ -1504,6 +1509,7 @@ def denoise(vertices, faces, method=DEFAULT_METHOD, *, normal_iterations=None, v
             report["noise"] = noise
             known = chosen.risk is not None and h > 0
             report["sure_rms"] = float(np.sqrt(max(chosen.risk, 0.0)) / h) if known else None
+            report["sure_candidates"] = {k: float(np.sqrt(max(r, 0.0)) / h) for k, r in chosen.candidates}
     return X[rank]
 
 
