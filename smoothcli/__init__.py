@@ -13,6 +13,7 @@ _LAZY = {
     "cotangent": "smoothcli.filters",
     "hc": "smoothcli.filters",
     "sinc": "smoothcli.filters",
+    "denoise": "smoothcli.filters",
     "filter_response": "smoothcli.filters",
     "design_mu": "smoothcli.filters",
     "pass_band": "smoothcli.filters",

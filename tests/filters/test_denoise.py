@@ -10,6 +10,8 @@ no mutation, odd meshes (holes, components, non-manifold sides, zero-area faces,
 polygons), fixed boundaries and pins, parameter validation with the range in the message, and the
 numpy fallback equal to the compiled kernels to rounding.
 """
+import importlib
+
 import numpy as np
 import pytest
 import trimesh
@@ -19,9 +21,10 @@ from scipy.spatial import Delaunay
 from smoothcli.analysis.metrics import ev, normal_error_deg
 from smoothcli.analysis.noise import add_noise
 from smoothcli.errors import InputError, ParameterError
-from smoothcli.filters import denoise as D
 from smoothcli.filters import taubin
 from smoothcli.mesh.geometry import bbox_diagonal, face_normals
+
+D = importlib.import_module("smoothcli.filters.denoise")  # the module (the package binds the function to its name)
 
 METHODS = D.METHODS
 HAVE_NUMBA = D.choose_backend(10**9, backend="numba") == "numba"
