@@ -21,6 +21,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
+import denoise as denoise_figures  # noqa: E402
 import kernel as kernel_figures  # noqa: E402
 import lowpass  # noqa: E402
 import meshes  # noqa: E402
@@ -280,6 +281,9 @@ def markdown(result):
             f"Open3D against a numpy re-implementation of its convention: max diff "
             f"{max(r['max_diff_vs_own_convention'] for r in o3d):.1e}."
         )
+    if result.get("denoise"):
+        lines += ["", "## Denoising (mean / RMS normal error, Ev over the mean edge length, seconds)", "",
+                  denoise_figures.table(result["denoise"])]
     lines += ["", "## Figures", ""] + [f"- {s}" for s in summary_lines(result)] + [""]
     return "\n".join(lines)
 
@@ -336,6 +340,8 @@ def main(argv=None):
             result["build"] = kernel_figures.build_figures(V, F, rounds=1 if args.smoke else repeats)
     if not args.smoke:
         result["lowpass"] = lowpass.run(["ico7"] if args.quick else lowpass.FULL_MESHES, repeats, log)
+        log("denoise on the shared pairs")
+        result["denoise"] = denoise_figures.run(denoise_figures.QUICK_PAIRS if args.quick else None, log=log)
         log("numba one-off costs")
         result["cold"] = kernel_figures.cold_figures(repeats=2 if args.quick else 3)
     if not args.no_process:

@@ -322,7 +322,8 @@ def test_parameter_table_is_complete_and_checks_ranges():
 
 @pytest.mark.parametrize("kw, message", [
     ({"sigma_r": 0}, "0 < sigma_r <= 10"), ({"radius": 11}, "0 < radius <= 10"),
-    ({"threshold": 1.0, "method": "sun"}, "0 <= threshold < 1"), ({"threshold": 0.5}, "sun only"), ({"normal_iterations": 0}, "1 <= normal_iterations <= 500"),
+    ({"threshold": 1.0, "method": "sun"}, "0 <= threshold < 1"), ({"threshold": 0.5}, "sun only"),
+    ({"normal_iterations": 0}, "1 <= normal_iterations <= 500"),
     ({"vertex_iterations": 2.5}, "an integer"), ({"blend": -0.1}, "0 <= blend <= 1"),
     ({"method": "median"}, "guided, bilateral, sun"), ({"boundary": "curve"}, "free, fixed"),
     ({"defaults": "paper"}, "mesh, literature"), ({"pinned": [99]}, "out of range"),
