@@ -24,7 +24,7 @@ from smoothcli.errors import InputError, ParameterError
 from smoothcli.filters import taubin
 from smoothcli.mesh.geometry import bbox_diagonal, face_normals
 
-D = importlib.import_module("smoothcli.filters.denoise")  # the module (the package binds the function to its name)
+D = importlib.import_module("smoothcli.filters.denoising.engine")
 
 METHODS = D.METHODS
 HAVE_NUMBA = D.choose_backend(10**9, backend="numba") == "numba"

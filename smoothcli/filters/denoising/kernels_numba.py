@@ -1,10 +1,10 @@
-"""numba kernels behind :mod:`smoothcli.filters.denoise` (imported only by it, and only when worth it).
+"""numba kernels behind :mod:`smoothcli.filters.denoising.engine` (imported only by it, and only when worth it).
 
 Every kernel is compiled twice from one Python function: ``parallel`` (rows split over the threads
 with ``prange``) and ``serial`` (the same loop, for one thread and for forked worker processes, where
 GNU OpenMP must not be entered again). Each output row is computed by one thread from its inputs
 alone, in the same order whatever the thread count, so the bytes never depend on it. fastmath stays
-off. The numpy fallback in :mod:`smoothcli.filters.denoise` computes the same formulas; the two agree
+off. The numpy fallback in :mod:`smoothcli.filters.denoising.engine` computes the same formulas; the two agree
 to rounding (a test checks it).
 
 Neighbourhood builders run twice over their rows: once to count, once to fill (no growing buffers).
