@@ -73,7 +73,7 @@ def test_emitted_command_reproduces_the_error(pair, tmp_path):
     assert args[:2] == ["smoothcli", j["params"]["filter"]] and args[k + 1] == pair["noisy"][:-4] + ".tuned.ply"
     from smoothcli.filters import specs
 
-    smoothers = [s.name for s in specs() if s.is_smoother]
+    smoothers = [s.name for s in specs() if s.is_smoother({})]
     assert {"laplacian", "taubin", "cotangent", "hc", "sinc"} <= set(smoothers)
     assert [f["filter"] for f in j["filters"]] == smoothers  # --filter auto: every linear smoother, in order
     out = str(tmp_path / "tuned.ply")
