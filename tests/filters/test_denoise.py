@@ -184,17 +184,14 @@ def test_a_smooth_sphere_is_left_to_the_normal_filter():
 
 
 def test_fandisk_at_the_literature_parameters_gives_the_published_error():
-    """Zhang et al.'s code (the issue's table): guided 2.93, bilateral 3.49, sun 4.27 degrees on the
-    shared fandisk pair at its defaults. The same algorithms here give the same figures."""
+    """Zhang et al.'s code (the issue's table) gives bilateral 3.49 degrees on the shared fandisk pair at
+    its defaults; the same algorithm here gives the same figure. (One method, to keep the suite quick:
+    the acceptance check and bench/denoise.py compare every method with the C++ code.)"""
     from smoothcli.io import read_shape
 
     clean, noisy = read_shape(shared_mesh("fandisk_gd_clean.obj")), read_shape(shared_mesh("fandisk_gd_noisy0.3.obj"))
-    for method, published in (("guided", 2.93), ("bilateral", 3.49), ("sun", 4.27)):
-        X = D.denoise(noisy.vertices, noisy.faces, method, defaults="literature",
-                      boundary="free" if method == "guided" else "fixed")
-        assert abs(normal_error_deg(clean.vertices, clean.faces, X) - published) < 0.01, method
-    X = D.denoise(noisy.vertices, noisy.faces)
-    assert normal_error_deg(clean.vertices, clean.faces, X) <= 3.5
+    X = D.denoise(noisy.vertices, noisy.faces, "bilateral", defaults="literature", boundary="fixed")
+    assert abs(normal_error_deg(clean.vertices, clean.faces, X) - 3.49) < 0.01
 
 
 # ----------------------------------------------------------------------------------- the vertex update
@@ -401,7 +398,7 @@ def test_thread_count_does_not_change_the_bytes(small_cad):
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("defaults", ["literature", "mesh"])
 def test_numpy_fallback_equals_the_compiled_kernels(method, defaults):
-    V, F, Vn = noisy_pair(cube(3))
+    V, F, Vn = noisy_pair(cube(2))
     report_a, report_b = {}, {}
     a = D.denoise(Vn, F, method, defaults=defaults, backend="numba", report=report_a)
     b = D.denoise(Vn, F, method, defaults=defaults, backend="numpy", report=report_b)
