@@ -111,7 +111,7 @@ def run(names=None, big=False, log=lambda s: None):
     if not names:
         log("denoise figures skipped: the shared pairs are not here (../shared/meshes)")
         return None
-    from smoothcli.filters.denoise import warm_up
+    from smoothcli.filters.denoising.engine import warm_up
 
     warm_up()
     gdref = gdref_binary(log)
