@@ -5,7 +5,7 @@ Decorators
 ``sources_dest``
     The ``SOURCE... DEST`` arguments (``-`` is standard input or output).
 ``batch_options``
-    ``-f/--format``, ``--glob``, ``--jobs``, ``--skip-existing``, ``--fail-fast``, ``-q/--quiet``,
+    ``-f/--format``, ``--glob``, ``--jobs``, ``--skip-existing``, ``--update``, ``--fail-fast``, ``-q/--quiet``,
     ``--debug``, ``--report FILE``. The command receives them as keyword arguments; turn them into a
     :class:`smoothcli.cli.batch.BatchOptions` with ``BatchOptions.pop_from(kwargs, command=...)``.
 ``filter_option(parameter)``
@@ -138,7 +138,8 @@ batch_options = _compose(
     _io("-q", "--quiet", is_flag=True, help="No progress bar, notes or summary; errors only."),
     _io("--report", metavar="FILE", default=None,
         help="Write a JSON report (one object per file: parameters and metrics of source vs "
-             "output, e.g. volume_ratio) to FILE ('-' for stdout)."),
+             "output, e.g. volume_ratio) to FILE ('-' for stdout); with --skip-existing or --update, merged "
+             "into the report FILE holds."),
     _io("--debug", is_flag=True, help="Show tracebacks for unexpected errors."),
     _batch("--glob", "glob", metavar="PATTERN", multiple=True,
            help="Files to take from source directories (repeatable; a pattern with '/' matches the "
@@ -148,6 +149,8 @@ batch_options = _compose(
                 "gives the kernel N threads. 1 is strictly serial."),
     _batch("--skip-existing", is_flag=True,
            help="Leave outputs that already exist untouched (resume an interrupted batch)."),
+    _batch("--update", is_flag=True,
+           help="Write an output only when it is missing or older than its source (as make and cp -u)."),
     _batch("--fail-fast", is_flag=True, help="Stop at the first file that fails."),
 )
 

@@ -122,7 +122,7 @@ def test_fail_fast_stops_at_the_first_failure(tmp_path):
 
 def test_missing_source_is_a_failure_the_batch_goes_on(tree, tmp_path):
     out = tmp_path / "o"
-    r = run("taubin", tree / "a.obj", tmp_path / "nope.ply", out, "-q")
+    r = run("taubin", tree / "a.obj", tmp_path / "nope.ply", f"{out}/", "-q")
     assert r.exit_code == 1 and sorted(files(out)) == ["a.obj"]
     assert r.stderr == f"{tmp_path / 'nope.ply'}: no such file or directory\n"
 
@@ -135,8 +135,11 @@ def test_glob_chooses_files(tree, tmp_path):
 
 
 def test_several_sources_into_a_directory_and_a_single_file_dest(tree, tmp_path):
-    r = run("laplacian", tree / "a.obj", tree / "sub" / "c.off", tmp_path / "multi", "-q")
+    r = run("laplacian", tree / "a.obj", tree / "sub" / "c.off", f"{tmp_path / 'multi'}/", "-q")
     assert r.exit_code == 0 and sorted(files(tmp_path / "multi")) == ["a.obj", "c.off"]
+    # like cp: several sources into a name that is no directory (and does not end in '/') is a typo
+    r = run("laplacian", tree / "a.obj", tree / "sub" / "c.off", tmp_path / "one.obj", "-q")
+    assert r.exit_code == 2 and "is not a directory" in r.stderr and not (tmp_path / "one.obj").exists()
     (tmp_path / "exists").mkdir()
     assert run("laplacian", tree / "a.obj", tmp_path / "exists", "-q").exit_code == 0
     assert sorted(files(tmp_path / "exists")) == ["a.obj"]
@@ -194,7 +197,7 @@ def test_two_sources_writing_one_output_are_refused(tree, tmp_path):
     V, F = icosphere(1)
     write(tmp_path / "x" / "m.obj", V, F)
     write(tmp_path / "y" / "m.obj", V, F)
-    r = run("taubin", tmp_path / "x" / "m.obj", tmp_path / "y" / "m.obj", tmp_path / "o2")
+    r = run("taubin", tmp_path / "x" / "m.obj", tmp_path / "y" / "m.obj", f"{tmp_path / 'o2'}/")
     assert r.exit_code == 2 and "written by both" in r.stderr and not (tmp_path / "o2").exists()
 
 
@@ -395,11 +398,11 @@ def test_report_over_a_batch(tree, tmp_path):
     assert by["broken.ply"]["status"] == "failed" and "broken.ply" in by["broken.ply"]["error"]
     for name in ("a.obj", "b.ply", "c.off", "d.ply"):
         e = by[name]
-        assert e["status"] == "ok" and e["parameters"]["mu"] == -0.55
+        assert e["status"] == "written" and e["parameters"]["mu"] == -0.55
         assert e["parameters"]["pass_band"] == pytest.approx(1 / 0.5 + 1 / -0.55, abs=1e-15)
         src, dst = read_shape(e["source"]), read_shape(e["output"])
         ratio = signed_volume(dst.vertices, dst.faces) / signed_volume(src.vertices, src.faces)
-        assert e["volume_ratio"] == e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12)
+        assert e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12) and "volume_ratio" not in e
 
 
 def test_report_and_dest_both_on_stdout_is_refused(tree):

@@ -147,8 +147,10 @@ def test_report_has_parameters_derived_mu_and_volume_ratio(sphere, tmp_path):
     assert p["mu"] == filters.design_mu(0.5, 0.1) == pytest.approx(-0.5263157894736842, abs=1e-15)
     assert p["weights"] == "uniform" and p["boundary"] == "curve" and p["pinned"] is None
     ratio = signed_volume(read_shape(str(out)).vertices, F) / signed_volume(V, F)
-    assert e["volume_ratio"] == e["metrics"]["volume_ratio"]
-    assert e["volume_ratio"] == pytest.approx(ratio, rel=1e-12)
+    assert e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12)
+    # each figure once: under "metrics", not again at the top level
+    assert not set(e["metrics"]) & set(e) and set(e) == {"source", "output", "command", "parameters", "metrics",
+                                                         "status"}
     assert e["metrics"]["max_displacement"] > 0
 
 
@@ -157,7 +159,7 @@ def test_report_to_stdout(sphere, tmp_path):
     r = run("laplacian", path, tmp_path / "l.ply", "--report", "-", "--pin", "1,2")
     assert r.exit_code == 0, r.output
     (e,) = json.loads(r.stdout)
-    assert e["parameters"]["pinned"] == [1, 2] and e["volume_ratio"] < 1
+    assert e["parameters"]["pinned"] == [1, 2] and e["metrics"]["volume_ratio"] < 1
 
 
 # ----------------------------------------------------------------------------- usage errors

@@ -1,9 +1,12 @@
 """Planning a batch: the command line's SOURCE... DEST turned into tasks, by the rules of ``cp``.
 
 - One source file and DEST not an existing directory (and not ending in ``/``): DEST is the output file.
+- Several sources need DEST to be an existing directory or to end in ``/`` (as ``cp`` does): a typo
+  such as ``a.obj b.obj one.obj`` must not make a directory called ``one.obj``.
 - Otherwise DEST is a directory (created): each source file goes to ``DEST/<name>``, each source
   directory's tree is mirrored under DEST (files chosen by ``--glob``, by default the meshes' extensions
-  and ``.xyz``; hidden files are skipped).
+  and ``.xyz``; hidden files are skipped). ``opts.to`` (``convert --to``) gives those outputs another
+  format: their extension is replaced.
 - ``-`` is stdin (``-f/--format`` required) or stdout (format: ``-f``, else the source's).
 - Refused with :class:`UsageProblem` (exit 2) before anything is written: DEST equal to a source,
   DEST inside a source directory being walked, two sources mapping to the same output, an output
@@ -19,7 +22,7 @@ import os
 import re
 from typing import NamedTuple
 
-from smoothcli.cli.batch.tasks import SKIPPED, STDIO, BatchOptions, Result, Task, UsageProblem
+from smoothcli.cli.batch.tasks import EXISTS, SKIPPED, STDIO, UP_TO_DATE, BatchOptions, Result, Task, UsageProblem
 from smoothcli.errors import InputError
 
 
@@ -189,7 +192,19 @@ def _check_command_line(sources, dest, opts):
         raise UsageProblem("SOURCE '-' cannot be combined with other sources or a DEST directory")
     if dest_is_dir and os.path.exists(dest) and not os.path.isdir(dest):
         raise UsageProblem(f"{dest} is not a directory (several sources or a source directory need one)")
+    if len(sources) > 1 and not os.path.isdir(dest) and not dest.endswith(("/", os.sep)):
+        raise UsageProblem(f"target {dest} is not a directory: several sources need an existing directory "
+                           f"or a name ending in '/' ({dest.rstrip('/' + os.sep)}/ to create it)")
     return dest_is_dir
+
+
+def _retyped(path: str, to) -> str:
+    """``path`` with the extension of format ``to`` (None: unchanged)."""
+    if to is None:
+        return path
+    from smoothcli.io.formats import get_format
+
+    return os.path.splitext(path)[0] + get_format(to).extensions[0]
 
 
 def _check_outputs(tasks, opts):
@@ -258,19 +273,58 @@ def plan(sources, dest, opts: BatchOptions) -> Plan:
                 raise UsageProblem(f"DEST {dest} is inside the source directory {src}: choose another")
             for rel in walk(src, opts.glob, exts):
                 tasks.append(Task(len(tasks), os.path.join(src, *rel.split("/")),
-                                  os.path.join(dest, *rel.split("/"))))
+                                  _retyped(os.path.join(dest, *rel.split("/")), opts.to)))
         elif os.path.exists(src):
-            out = os.path.join(dest, os.path.basename(src.rstrip("/" + os.sep))) if dest_is_dir else dest
+            out = (_retyped(os.path.join(dest, os.path.basename(src.rstrip("/" + os.sep))), opts.to)
+                   if dest_is_dir else dest)
             tasks.append(Task(len(tasks), src, out))
         else:
             missing.append(src)
+    for t in tasks:
+        t.encoding = opts.encoding
     _check_outputs(tasks, opts)
     return Plan(tasks, missing, not dest_is_dir)
 
 
+def skip_reason(task: Task, opts: BatchOptions):
+    """Why ``task`` is not run, or None: ``--skip-existing`` and its output exists (EXISTS), or
+    ``--update`` and its output is not older than its source (UP_TO_DATE, as ``make`` decides).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> src, out = os.path.join(d, "a.ply"), os.path.join(d, "out.ply")
+    >>> for path, when in ((src, 1000), (out, 2000)):
+    ...     _ = open(path, "w").write("")
+    ...     os.utime(path, (when, when))
+    >>> skip_reason(Task(0, src, out), BatchOptions(update=True))
+    'up to date'
+    >>> os.utime(src, (3000, 3000))  # the source changed since: rebuild
+    >>> skip_reason(Task(0, src, out), BatchOptions(update=True)) is None
+    True
+    >>> skip_reason(Task(0, src, out), BatchOptions(skip_existing=True))
+    'exists'
+    """
+    if task.output == STDIO or not (opts.skip_existing or opts.update):
+        return None
+    try:
+        made = os.stat(task.output).st_mtime_ns
+    except OSError:
+        return None  # missing (or unreadable): write it
+    if opts.skip_existing:
+        return EXISTS
+    try:
+        changed = os.stat(task.source).st_mtime_ns if task.source != STDIO else None
+    except OSError:
+        return None  # the source is gone: the task reports it
+    return UP_TO_DATE if changed is not None and made >= changed else None
+
+
 def pending(tasks, opts: BatchOptions):
     """Split planned tasks into those to run and the results of those skipped (``--skip-existing``:
-    the output exists already); returns ``(todo, skipped)``.
+    the output exists already; ``--update``: it is not older than its source; the Result's message
+    says which); returns ``(todo, skipped)``.
 
     Examples
     --------
@@ -286,8 +340,9 @@ def pending(tasks, opts: BatchOptions):
     """
     todo, skipped = [], []
     for t in tasks:
-        if opts.skip_existing and t.output != STDIO and os.path.exists(t.output):
-            skipped.append(Result(t.index, SKIPPED))
+        reason = skip_reason(t, opts)
+        if reason is not None:
+            skipped.append(Result(t.index, SKIPPED, reason))
         else:
             todo.append(t)
     return todo, skipped

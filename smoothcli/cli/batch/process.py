@@ -40,13 +40,13 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
 
     with guard.writing():
         if task.output == STDIO:
-            write_shape(shape, sys.stdout.buffer, format=task.out_format)
+            write_shape(shape, sys.stdout.buffer, format=task.out_format, encoding=task.encoding)
             sys.stdout.buffer.flush()
         else:
             parent = os.path.dirname(task.output)
             if parent:
                 os.makedirs(parent, exist_ok=True)
-            write_shape(shape, task.output)
+            write_shape(shape, task.output, encoding=task.encoding)
 
 
 def decode(task: Task, data: bytes):
@@ -63,7 +63,7 @@ def encode(task: Task, shape) -> bytes:
     from smoothcli.io import format_of, write_shape
 
     stream = io.BytesIO()
-    write_shape(shape, stream, format=task.out_format or format_of(task.output))
+    write_shape(shape, stream, format=task.out_format or format_of(task.output), encoding=task.encoding)
     return stream.getvalue()
 
 
@@ -169,9 +169,9 @@ class Job:
         with recording(res, task, self.opts):
             shape = read_source(task)
             out = self.apply(shape, callback)
-            write_output(task, out, guard)
-            if self.opts.report:
+            if self.opts.report:  # measured before the write: an output on disk always has its row ready
                 res.report = written_entry(task, shape, out, self.params, self.opts)
+            write_output(task, out, guard)
         return res
 
     def run_bytes(self, task: Task, data: bytes):

@@ -9,7 +9,18 @@ from smoothcli.cli.batch.plan import pending, plan
 from smoothcli.cli.batch.process import Job
 from smoothcli.cli.batch.progress import Progress
 from smoothcli.cli.batch.signals import StopSignals, exit_code, stop_message
-from smoothcli.cli.batch.tasks import FAILED, OK, SKIPPED, STDIO, USAGE, BatchOptions, Result, UsageProblem, display
+from smoothcli.cli.batch.tasks import (
+    EXISTS,
+    FAILED,
+    OK,
+    SKIPPED,
+    STDIO,
+    USAGE,
+    BatchOptions,
+    Result,
+    UsageProblem,
+    display,
+)
 from smoothcli.cli.output import ExitCode, err_line
 
 
@@ -37,6 +48,33 @@ class _Collector:
 
     def count(self, status) -> int:
         return sum(r.status == status for r in self.results.values())
+
+    def skipped(self) -> dict:
+        """Reason -> number of the files skipped for it (``--skip-existing``, ``--update``)."""
+        out = {}
+        for r in self.results.values():
+            if r.status == SKIPPED:
+                out[r.message] = out.get(r.message, 0) + 1
+        return out
+
+
+def _report_writer(tasks, collect, job, signals):
+    """A function that writes the ``--report`` of the results collected so far (once), or None without
+    ``--report``; the rows of an earlier report (a resumed batch) are read now, before any is written."""
+    opts = job.opts
+    if not opts.report:
+        return None
+    from smoothcli.cli.batch.report import earlier_report, write_report
+
+    earlier = earlier_report(opts.report, opts)
+    done = []
+
+    def save():
+        if not done:
+            done.append(True)
+            write_report(opts.report, tasks, collect.results, job.params, opts, signals, earlier)
+
+    return save
 
 
 def run_batch(sources, dest, transform, params: dict, opts: BatchOptions) -> int:
@@ -110,9 +148,18 @@ def _run(sources, dest, job, signals):
     signals.on_stop(progress.close)
     signals.on_stop(bar.close)
     collect = _Collector(tasks, skipped, opts, progress)
+    save_report = _report_writer(tasks, collect, job, signals)
+    if save_report is not None:
+        signals.on_stop(save_report)  # a stop that exits at once still leaves the finished files' report
     try:
         if executor is not None:
             executor.run(todo, job, collect)
+    except KeyboardInterrupt:
+        bar.close()
+        progress.close()
+        if save_report is not None:
+            save_report()
+        raise
     finally:
         bar.close()
         progress.close()
@@ -126,14 +173,12 @@ def _run(sources, dest, job, signals):
     for line in failures:
         err_line(line)
 
-    if opts.report:
-        from smoothcli.cli.batch.report import write_report
-
-        write_report(opts.report, tasks, collect.results, job.params, opts, signals)
+    if save_report is not None:
+        save_report()
     if not single and not opts.quiet:
-        n_skip = collect.count(SKIPPED)
         msg = f"{opts.prog}: {collect.count(OK)} written"
-        msg += f", {n_skip} skipped (exist)" if n_skip else ""
+        for reason, n in collect.skipped().items():
+            msg += f", {n} skipped ({'exist' if reason == EXISTS else reason})"
         msg += f", {len(failures)} failed" if failures else ""
         if not tasks and not missing:
             msg = f"{opts.prog}: no shape files found in {', '.join(sources)}"

@@ -13,7 +13,10 @@ STDIO = "-"  # standard input as a SOURCE, standard output as DEST
 # Result.status
 OK, SKIPPED, FAILED, USAGE = "ok", "skipped", "failed", "usage"
 # The keyword arguments of a click command that are batch options (see options.batch_options)
-BATCH_KEYS = ("format", "glob", "jobs", "skip_existing", "fail_fast", "quiet", "debug", "report", "executor")
+BATCH_KEYS = ("format", "glob", "jobs", "skip_existing", "update", "fail_fast", "quiet", "debug", "report", "executor",
+              "encoding", "to")
+# Result.message of a skipped task: why it was skipped (--skip-existing, --update)
+EXISTS, UP_TO_DATE = "exists", "up to date"
 
 
 class UsageProblem(SmoothcliError):
@@ -25,19 +28,25 @@ class BatchOptions:
     """The batch options of a command (see ``options.batch_options``).
 
     ``executor`` names the executor in :data:`smoothcli.cli.batch.executors.EXECUTORS` that runs the
-    tasks (``"local"``: in this process, or a pool of ``jobs`` worker processes).
+    tasks (``"local"``: in this process, or a pool of ``jobs`` worker processes). ``update``: skip an
+    output that is not older than its source (``make``, ``cp -u``). ``encoding``: the writers' encoding
+    (``"ascii"`` or ``"binary"`` for PLY and STL; None keeps the source's). ``to``: the format of the
+    outputs written into a DEST directory (their extension replaced; None keeps each source's).
     """
 
     format: str | None = None
     glob: tuple = ()
     jobs: int | None = None
     skip_existing: bool = False
+    update: bool = False
     fail_fast: bool = False
     quiet: bool = False
     debug: bool = False
     report: str | None = None
     command: str = ""
     executor: str = "local"
+    encoding: str | None = None
+    to: str | None = None
 
     @classmethod
     def pop_from(cls, kwargs: dict, command: str = "") -> "BatchOptions":
@@ -67,12 +76,14 @@ class Task:
     output: str  # path, or "-" for stdout
     in_format: str | None = None  # the format of stdin (a path's format comes from its extension)
     out_format: str | None = None  # the format of stdout
+    encoding: str | None = None  # the writer's encoding (None: the source's, see io.write_shape)
 
 
 @dataclass
 class Result:
     """What became of one task: ``status`` (OK, SKIPPED, FAILED, USAGE), the one-line ``message`` of a
-    failure, its ``trace`` (``--debug``), the ``--report`` entry of a written file, and the ``notes``
+    failure (of a skipped task: why, EXISTS or UP_TO_DATE), its ``trace`` (``--debug``), the ``--report``
+    entry of a written file, and the ``notes``
     (warnings) its transform gave."""
 
     index: int

@@ -78,7 +78,7 @@ def test_a_new_executor_gives_the_bytes_and_report_of_a_local_run(folder, tmp_pa
     assert [e["source"] for e in reports[1]] == [e["source"] for e in reports[0]]  # source order
     for a, b in zip(*reports, strict=True):
         assert {**a, "output": None} == {**b, "output": None}
-    assert [e["status"] for e in reports[1]] == ["ok", "ok", "ok", "failed", "ok", "ok"]
+    assert [e["status"] for e in reports[1]] == ["written", "written", "written", "failed", "written", "written"]
 
 
 def test_fail_fast_stops_a_new_executor_too(folder, tmp_path, capsys, reversed_executor):

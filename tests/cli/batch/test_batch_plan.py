@@ -124,7 +124,7 @@ def test_one_file_to_a_file_a_directory_or_a_new_directory(scans, tmp_path):
 
 
 def test_several_sources_and_folders_are_mirrored_in_source_order(scans, tmp_path):
-    p = plan([str(scans / "sub" / "c.off"), str(scans), str(tmp_path / "gone.ply")], str(tmp_path / "o"),
+    p = plan([str(scans / "sub" / "c.off"), str(scans), str(tmp_path / "gone.ply")], str(tmp_path / "o") + "/",
              BatchOptions())
     assert outputs(p, tmp_path) == ["o/c.off", "o/B.OBJ", "o/a.ply", "o/sub/c.off", "o/sub/deep/d.ply", "o/sub/p.xyz"]
     assert [t.index for t in p.tasks] == [0, 1, 2, 3, 4, 5]
@@ -159,7 +159,8 @@ def test_standard_input_and_output(scans, tmp_path):
     (["{scans}/a.ply", "{scans}/B.OBJ"], "{scans}", {}, "same file as source"),
     (["{scans}"], "{scans}/out", {}, "inside the source directory"),
     (["{scans}"], "{scans}", {}, "inside the source directory"),
-    (["{scans}/a.ply", "{scans}/sub/../a.ply"], "{tmp}/o", {}, "written by both"),
+    (["{scans}/a.ply", "{scans}/sub/../a.ply"], "{tmp}/o/", {}, "written by both"),
+    (["{scans}/a.ply", "{scans}/B.OBJ"], "{tmp}/one.obj", {}, "several sources need an existing directory"),
     (["{scans}/a.ply"], "{tmp}/out.vrml", {}, "unknown format"),
     (["{scans}/notes.md"], "-", {}, "unknown format; name the output's with -f"),
 ])

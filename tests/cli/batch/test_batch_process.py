@@ -77,7 +77,7 @@ def test_report_entry_measures_source_against_output(sphere, tmp_path):
     assert e["parameters"] == {"filter": "taubin", "iterations": 5, "lambda": 0.5, "mu": -0.53}
     a, b = read_shape(sphere), read_shape(out)
     ratio = signed_volume(b.vertices, b.faces) / signed_volume(a.vertices, a.faces)
-    assert e["volume_ratio"] == e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12)
+    assert e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12) and "volume_ratio" not in e
 
 
 def rejects(shape, lambda_):

@@ -1,0 +1,132 @@
+"""The batch workflow as users run it, through the installed command (subprocesses): reports that
+survive an interruption and merge on resume, make-like --update, several sources into one name,
+closed pipes, early Ctrl-C, binary output to a terminal, per-file noise seeds."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import icosphere, noisy
+
+from smoothcli.io import write_shape
+from smoothcli.mesh.shape import Shape
+
+EXE = os.path.join(os.path.dirname(sys.executable), "smoothcli")
+
+
+def sc(*args, **kw):
+    return subprocess.run([EXE, *map(str, args)], capture_output=True, text=True, **kw)
+
+
+def write(path, V, F):
+    os.makedirs(os.path.dirname(str(path)), exist_ok=True)
+    write_shape(Shape(np.asarray(V, float), np.asarray(F)), str(path))
+    return str(path)
+
+
+def sigint_default():
+    """In the child: SIGINT as in a foreground job (a background job inherits it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def listing(root):
+    return sorted(os.path.relpath(os.path.join(r, f), root) for r, _, fs in os.walk(root) for f in fs)
+
+
+@pytest.fixture()
+def scans(tmp_path):
+    V, F = icosphere(2)
+    root = tmp_path / "scans"
+    for i, rel in enumerate(("a.ply", "b.obj", "sub/c.ply")):
+        write(root / rel, noisy(V, F, seed=i), F)
+    return root
+
+
+def report(path):
+    with open(path) as f:
+        return {os.path.basename(e["output"]): e for e in json.load(f)}
+
+
+# --report ---------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("sig, code, jobs", [(signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 1),
+                                             (signal.SIGINT, 130, 2)])
+def test_an_interrupted_batch_writes_the_report_of_the_files_it_finished(tmp_path, sig, code, jobs):
+    small, F1 = icosphere(1)
+    big, F5 = icosphere(5)
+    src = tmp_path / "in"
+    write(src / "a0.ply", noisy(small, F1, seed=0), F1)
+    write(src / "a1.ply", noisy(small, F1, seed=1), F1)
+    for k in (2, 3):
+        write(src / f"b{k}.ply", noisy(big, F5, seed=k), F5)
+    out, rep = tmp_path / "out", tmp_path / "rep.json"
+    p = subprocess.Popen([EXE, "laplacian", src, out, "-n", "100000", "--lambda", "0.01", "--jobs", str(jobs), "-q",
+                          "--report", rep], stderr=subprocess.PIPE, preexec_fn=sigint_default)
+    t0 = time.monotonic()
+    while not (out.is_dir() and {"a0.ply", "a1.ply"} <= set(os.listdir(out))):
+        assert p.poll() is None and time.monotonic() - t0 < 120, p.stderr.read()
+        time.sleep(0.05)
+    time.sleep(0.3)  # busy with the big ones
+    p.send_signal(sig)
+    assert p.wait(60) == code
+    assert "Traceback" not in p.stderr.read().decode()
+    rows = report(rep)
+    assert sorted(rows) == sorted(os.listdir(out)) == ["a0.ply", "a1.ply"]
+    assert all(r["status"] == "written" and 0 < r["metrics"]["volume_ratio"] < 1 for r in rows.values())
+
+
+def test_report_rows_have_each_metric_once_and_a_resumed_batch_merges(scans, tmp_path):
+    out, rep = tmp_path / "out", tmp_path / "rep.json"
+    assert sc("taubin", scans / "a.ply", scans / "b.obj", f"{out}/", "--report", rep, "-q").returncode == 0
+    first = report(rep)
+    for e in first.values():
+        assert e["status"] == "written" and "volume_ratio" in e["metrics"] and not set(e["metrics"]) & set(e)
+    r = sc("taubin", scans, out, "--skip-existing", "--report", rep)
+    assert r.returncode == 0 and r.stderr.strip().endswith("1 written, 2 skipped (exist)")
+    merged = report(rep)
+    assert [os.path.basename(e["output"]) for e in json.load(open(rep))] == ["a.ply", "b.obj", "c.ply"]
+    for name in ("a.ply", "b.obj"):  # kept from the first report: its metrics, now marked skipped
+        assert merged[name] == {**first[name], "status": "skipped", "reason": "exists"}
+    assert merged["c.ply"]["status"] == "written"
+    # a fresh run (no --skip-existing/--update) replaces the report
+    assert sc("taubin", scans / "a.ply", out / "x.ply", "--report", rep, "-q").returncode == 0
+    assert list(report(rep)) == ["x.ply"]
+
+
+# --update ---------------------------------------------------------------------------------------
+
+def test_update_rewrites_only_outputs_older_than_their_sources(scans, tmp_path):
+    out, rep = tmp_path / "out", tmp_path / "rep.json"
+    r = sc("taubin", scans, out, "--update")
+    assert r.returncode == 0 and r.stderr.strip() == "smoothcli taubin: 3 written"
+    before = {f: os.stat(out / f).st_mtime_ns for f in listing(out)}
+    r = sc("taubin", scans, out, "--update", "--report", rep)
+    assert r.returncode == 0 and r.stderr.strip() == "smoothcli taubin: 0 written, 3 skipped (up to date)"
+    assert {e["status"] for e in report(rep).values()} == {"skipped"}
+    assert {e["reason"] for e in report(rep).values()} == {"up to date"}
+    t = time.time() + 5  # b.obj changes after its output was made
+    os.utime(scans / "b.obj", (t, t))
+    os.remove(out / "sub" / "c.ply")  # and c.ply's output is gone
+    r = sc("taubin", scans, out, "--update", "--report", rep)
+    assert r.returncode == 0 and r.stderr.strip() == "smoothcli taubin: 2 written, 1 skipped (up to date)"
+    after = {f: os.stat(out / f).st_mtime_ns for f in listing(out)}
+    assert after["a.ply"] == before["a.ply"] and after["b.obj"] > before["b.obj"]
+    assert {k: v["status"] for k, v in report(rep).items()} == {"a.ply": "skipped", "b.obj": "written",
+                                                                "c.ply": "written"}
+    # --skip-existing stays as it was: an existing output is left alone however old
+    os.utime(scans / "a.ply", (t + 5, t + 5))
+    r = sc("taubin", scans, out, "--skip-existing")
+    assert r.returncode == 0 and r.stderr.strip() == "smoothcli taubin: 0 written, 3 skipped (exist)"
+
+
+# cp's rules ---------------------------------------------------------------------------------------
+
+def test_several_sources_into_a_name_that_is_no_directory_is_a_usage_error(scans, tmp_path):
+    r = sc("taubin", scans / "a.ply", scans / "b.obj", tmp_path / "one.obj")
+    assert r.returncode == 2 and "is not a directory" in r.stderr and not (tmp_path / "one.obj").exists()
+    r = sc("taubin", scans / "a.ply", scans / "b.obj", f"{tmp_path / 'new'}/", "-q")
+    assert r.returncode == 0 and listing(tmp_path / "new") == ["a.ply", "b.obj"]
