@@ -7,10 +7,12 @@ BIN     = $(VENV)/bin
 
 .PHONY: demo test bench lint samples pictures clean
 
+# editable_mode=compat: the editable install is a plain path in a .pth, not an import hook (the hook took
+# 40 ms of start-up before the first line of smoothcli ran: a window where Ctrl-C gave a traceback)
 $(BIN)/smoothcli: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,fast,plot,render]'
+	$(BIN)/python -m pip install -q -e '.[test,fast,plot,render]' --config-settings editable_mode=compat
 	$(BIN)/python -m compileall -q smoothcli  # start-up reads bytecode even where writing it is disabled
 	@touch $@
 

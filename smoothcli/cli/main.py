@@ -4,10 +4,44 @@ The smoothing commands come from the filter registry (one per family, :mod:`smoo
 others are listed here. Keeping scipy, trimesh and numpy out of ``smoothcli --help`` keeps start-up
 quick: the registry and the command modules import them inside their functions.
 """
-import importlib
+# Ctrl-C from the first instant: exit 130 with one line, never a traceback from the middle of an import
+# nor click's "Aborted!". Installed before anything heavy is imported (click included), and only in the
+# command-line process (a program importing this module keeps its own handling). Nothing is written
+# before a command runs, so exiting at once is safe; a command then gets Python's KeyboardInterrupt back
+# (see LazyGroup.get_command), which the batch engine and LazyGroup.invoke turn into exit 130.
+import os
+import signal
 import sys
 
-import click
+
+def _stop_at_once(signum, frame):
+    try:
+        sys.stderr.write("smoothcli: interrupted\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(128 + signum)
+
+
+def _install_early_stop() -> None:
+    """Exit 130 at once on SIGINT, unless SIGINT is ignored (a background job) or handled already."""
+    try:
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            signal.signal(signal.SIGINT, _stop_at_once)
+    except ValueError:  # not the main thread
+        pass
+
+
+def _command_line_process() -> bool:
+    script = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    return script.startswith("smoothcli") or sys.argv[0].endswith(os.path.join("smoothcli", "__main__.py"))
+
+
+if _command_line_process():
+    _install_early_stop()
+
+import importlib  # noqa: E402
+
+import click  # noqa: E402
 
 from smoothcli import __version__
 
@@ -39,11 +73,25 @@ class LazyGroup(click.Group):
         if name in specs:
             from smoothcli.cli.commands.smooth import command_for
 
-            return command_for(specs[name])
+            command = command_for(specs[name])
+            self._hand_over_interrupts()
+            return command
         if name not in COMMANDS:
             return None
         module, attr, _ = COMMANDS[name]
-        return getattr(importlib.import_module(module), attr)
+        command = getattr(importlib.import_module(module), attr)
+        self._hand_over_interrupts()
+        return command
+
+    @staticmethod
+    def _hand_over_interrupts():
+        """The command is imported: from here Ctrl-C raises KeyboardInterrupt again, so that whatever the
+        command writes is cleaned up on the way out (exit 130 all the same)."""
+        try:
+            if signal.getsignal(signal.SIGINT) is _stop_at_once:
+                signal.signal(signal.SIGINT, signal.default_int_handler)
+        except ValueError:
+            pass
 
     def invoke(self, ctx):
         # Ctrl-C in a command that does not handle it itself (design, info, ...): exit 130, the shell's
@@ -77,4 +125,5 @@ def cli():
 
 
 def main():
+    _install_early_stop()
     cli(prog_name="smoothcli")
