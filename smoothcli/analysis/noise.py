@@ -222,11 +222,33 @@ def add_noise(V, cells=None, sigma=0.2, absolute=False, distribution="gaussian",
     return V + s[:, None] * u
 
 
+def file_seed(seed, key):
+    """The seed of the file at relative path ``key`` in a batch run with ``seed``: derived from both
+    (SHA-256 of the path), so that every file of a folder gets its own noise and the batch is
+    reproducible whatever the order or the number of jobs. ``key`` None (a file named on the command
+    line) or ``seed`` None: ``seed`` unchanged.
+
+    Examples
+    --------
+    >>> file_seed(7, "sub/a.ply") == file_seed(7, "sub/a.ply") != file_seed(7, "sub/b.ply")
+    True
+    >>> file_seed(7, None), file_seed(None, "a.ply")
+    (7, None)
+    """
+    if seed is None or key is None:
+        return seed
+    import hashlib
+
+    digest = hashlib.sha256(key.encode("utf-8")).digest()
+    return [int(seed) & (2**64 - 1), int.from_bytes(digest[:8], "little")]
+
+
 def noise_shape(shape, sigma=0.2, absolute=False, distribution="gaussian", direction="normal", fraction=0.05,
-                seed=None):
+                seed=None, file_key=None):
     """:func:`add_noise` on a :class:`~smoothcli.mesh.shape.Shape` (faces and polylines): the transform of
-    ``smoothcli noise``. Every file of a batch gets the same ``seed``, so its output does not depend on
-    the order or the number of jobs.
+    ``smoothcli noise``. A file found in a source directory (``file_key``: its relative path) gets the
+    seed :func:`file_seed` derives from ``seed`` and that path: the files of a folder differ, and the
+    output does not depend on the order or the number of jobs.
 
     Examples
     --------
@@ -235,8 +257,11 @@ def noise_shape(shape, sigma=0.2, absolute=False, distribution="gaussian", direc
     >>> s = Shape(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
     >>> noise_shape(s, sigma=0.1, seed=3).vertices.shape
     (3, 3)
+    >>> a, b = (noise_shape(s, sigma=0.1, seed=3, file_key=k).vertices for k in ("a.ply", "b.ply"))
+    >>> bool(np.array_equal(a, b))
+    False
     """
     cells = shape.cells() if (shape.n_faces or shape.lines) else None
     V = add_noise(shape.vertices, cells, sigma=sigma, absolute=absolute, distribution=distribution,
-                  direction=direction, fraction=fraction, seed=seed)
+                  direction=direction, fraction=fraction, seed=file_seed(seed, file_key))
     return shape.with_vertices(V)

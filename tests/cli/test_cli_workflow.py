@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import icosphere, noisy
 
-from smoothcli.io import write_shape
+from smoothcli.io import read_shape, write_shape
 from smoothcli.mesh.shape import Shape
 
 EXE = os.path.join(os.path.dirname(sys.executable), "smoothcli")
@@ -130,3 +130,35 @@ def test_several_sources_into_a_name_that_is_no_directory_is_a_usage_error(scans
     assert r.returncode == 2 and "is not a directory" in r.stderr and not (tmp_path / "one.obj").exists()
     r = sc("taubin", scans / "a.ply", scans / "b.obj", f"{tmp_path / 'new'}/", "-q")
     assert r.returncode == 0 and listing(tmp_path / "new") == ["a.ply", "b.obj"]
+
+
+# noise over a folder, -q on demo and info ------------------------------------------------------------
+
+def test_noise_over_a_folder_gives_each_file_its_own_reproducible_noise(tmp_path):
+    V, F = icosphere(2)
+    for rel in ("a.ply", "sub/a.ply", "b.ply"):
+        write(tmp_path / "clean" / rel, V, F)  # the same mesh three times
+    for run in ("n1", "n2"):
+        assert sc("noise", tmp_path / "clean", tmp_path / run, "--seed", "7", "-q").returncode == 0
+    moved = {rel: read_shape(str(tmp_path / "n1" / rel)).vertices - V for rel in ("a.ply", "sub/a.ply", "b.ply")}
+    assert not np.allclose(moved["a.ply"], moved["sub/a.ply"]) and not np.allclose(moved["a.ply"], moved["b.ply"])
+    for rel in moved:  # the same seed, the same bytes, whatever the number of jobs
+        assert (tmp_path / "n1" / rel).read_bytes() == (tmp_path / "n2" / rel).read_bytes()
+    assert sc("noise", tmp_path / "clean", tmp_path / "n3", "--seed", "7", "-q", "--jobs", "2").returncode == 0
+    assert (tmp_path / "n3" / "sub" / "a.ply").read_bytes() == (tmp_path / "n1" / "sub" / "a.ply").read_bytes()
+    # a file named on the command line keeps the plain seed: the library's add_noise(seed=7)
+    from smoothcli.analysis.noise import add_noise
+
+    assert sc("noise", tmp_path / "clean" / "a.ply", tmp_path / "one.ply", "--seed", "7").returncode == 0
+    expected = add_noise(V, F, sigma=0.2, seed=7)
+    assert np.array_equal(read_shape(str(tmp_path / "one.ply")).vertices, expected)
+
+
+def test_demo_and_info_take_q(tmp_path, scans):
+    r = sc("demo", "--output", tmp_path / "demo", "-q")
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == "" and len(os.listdir(tmp_path / "demo")) >= 3
+    r = sc("info", scans / "a.ply", "-q")
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
+    (tmp_path / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n0 0\n")
+    r = sc("info", scans / "a.ply", tmp_path / "bad.ply", "-q")
+    assert r.returncode == 1 and r.stdout == "" and r.stderr.startswith(str(tmp_path / "bad.ply"))

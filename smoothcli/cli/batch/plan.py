@@ -273,7 +273,7 @@ def plan(sources, dest, opts: BatchOptions) -> Plan:
                 raise UsageProblem(f"DEST {dest} is inside the source directory {src}: choose another")
             for rel in walk(src, opts.glob, exts):
                 tasks.append(Task(len(tasks), os.path.join(src, *rel.split("/")),
-                                  _retyped(os.path.join(dest, *rel.split("/")), opts.to)))
+                                  _retyped(os.path.join(dest, *rel.split("/")), opts.to), key=rel))
         elif os.path.exists(src):
             out = (_retyped(os.path.join(dest, os.path.basename(src.rstrip("/" + os.sep))), opts.to)
                    if dest_is_dir else dest)

@@ -145,11 +145,21 @@ class Job:
         return "callback" in sig.parameters or any(
             p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
 
-    def apply(self, shape, callback=None):
-        """The transformed shape (pure: no file is read or written)."""
+    def _takes(self, name) -> bool:
+        try:
+            return name in inspect.signature(self.transform).parameters
+        except (TypeError, ValueError):
+            return False
+
+    def apply(self, shape, callback=None, task=None):
+        """The transformed shape (pure: no file is read or written). A transform with a ``file_key``
+        keyword gets the path of ``task``'s file relative to its source directory (None for a file named
+        on the command line): ``noise`` derives each file's seed from it."""
         kw = dict(self.params)
         if callback is not None:
             kw["callback"] = callback
+        if task is not None and self._takes("file_key"):
+            kw["file_key"] = task.key
         return self.transform(shape, **kw)
 
     def run(self, task: Task, guard=NO_SIGNALS, callback=None) -> Result:
@@ -168,7 +178,7 @@ class Job:
         res = Result(task.index, OK)
         with recording(res, task, self.opts):
             shape = read_source(task)
-            out = self.apply(shape, callback)
+            out = self.apply(shape, callback, task)
             if self.opts.report:  # measured before the write: an output on disk always has its row ready
                 res.report = written_entry(task, shape, out, self.params, self.opts)
             write_output(task, out, guard)
@@ -196,7 +206,7 @@ class Job:
         payload = None
         with recording(res, task, self.opts):
             shape = decode(task, data)
-            out = self.apply(shape)
+            out = self.apply(shape, task=task)
             payload = encode(task, out)
             if self.opts.report:
                 res.report = written_entry(task, shape, out, self.params, self.opts)

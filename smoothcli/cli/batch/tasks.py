@@ -77,6 +77,7 @@ class Task:
     in_format: str | None = None  # the format of stdin (a path's format comes from its extension)
     out_format: str | None = None  # the format of stdout
     encoding: str | None = None  # the writer's encoding (None: the source's, see io.write_shape)
+    key: str | None = None  # a file found in a source directory: its path relative to it ('/'-separated)
 
 
 @dataclass

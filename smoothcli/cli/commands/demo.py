@@ -107,7 +107,8 @@ def _num(x, fmt=".3f"):
 @click.option("--pass-band", type=float, default=0.1, show_default=True, metavar="KPB",
               help="Taubin's pass band k_PB: mu = 1/(k_PB - 1/lambda).")
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON instead of a table.")
-def demo(output, sample, iterations, lambda_, pass_band, as_json):
+@click.option("-q", "--quiet", is_flag=True, help="Write the files and print nothing but errors.")
+def demo(output, sample, iterations, lambda_, pass_band, as_json, quiet):
     """Noise, then every low-pass filter (Laplacian, Taubin, cotangent, ...) on a bundled sample.
 
     The noisy sample (Gaussian noise along the normals, sigma 0.2 mean edge lengths, fixed seed) is
@@ -148,6 +149,8 @@ def demo(output, sample, iterations, lambda_, pass_band, as_json):
         click.echo(f"{where}: {getattr(e, 'strerror', None) or e}", err=True)
         sys.exit(ExitCode.FAILED)
 
+    if quiet:
+        return
     rows = result["rows"]
     if as_json:
         out = {k: v for k, v in result.items() if k not in ("shapes", "stems")}

@@ -54,7 +54,9 @@ def _table(path, d):
               help="Print a JSON list with one object per file (always a list, even for one file).")
 @click.option("-f", "--format", "format", type=click.Choice(FORMATS, case_sensitive=False), default=None,
               help="Format of standard input ('-').")
-def info(sources, as_json, format):
+@click.option("-q", "--quiet", is_flag=True,
+              help="Print nothing but the errors: the exit code says whether every file could be read.")
+def info(sources, as_json, format, quiet):
     """Describe shapes: kind, counts, topology (components, boundary loops, watertight, non-manifold
     and degenerate elements), volume, area, length, bounding box and mean edge length.
 
@@ -67,6 +69,7 @@ def info(sources, as_json, format):
       smoothcli info bunny.ply
       smoothcli info scans/ --json | jq '.[] | select(.watertight | not) | .path'
       smoothcli noise in.ply - -f ply --seed 1 | smoothcli info - -f ply
+      smoothcli info scans/ -q || echo "some scan cannot be read"
     """
     import json
 
@@ -79,7 +82,7 @@ def info(sources, as_json, format):
     if "-" in sources and format is None:
         raise click.UsageError("reading standard input ('-') needs -f/--format (e.g. -f ply)")
     console = None
-    if not as_json:
+    if not as_json and not quiet:
         from rich.console import Console
 
         console = Console()
@@ -106,10 +109,12 @@ def info(sources, as_json, format):
             click.echo(f"{name}: {type(e).__name__}: {one_line(e)}", err=True)
             continue
         entry = {"path": name, **d}
+        if quiet:
+            continue
         if as_json:
             results.append(entry)
         else:
             console.print(_table(name, d))
-    if as_json:
+    if as_json and not quiet:
         click.echo(json.dumps(results, indent=2, allow_nan=False))
     sys.exit(ExitCode.FAILED if failed else ExitCode.OK)

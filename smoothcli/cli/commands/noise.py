@@ -24,8 +24,9 @@ from smoothcli.cli.options import batch_options, sources_dest
               help="Along vertex normals (curves: perpendicular to the tangent), or isotropic. Point sets "
                    "have no normals: use random.")
 @click.option("--seed", type=int, default=None,
-              help="Random seed: the same seed gives the same output bit for bit (every file of a batch "
-                   "uses it). Default: fresh randomness each run.")
+              help="Random seed: the same seed gives the same output bit for bit. A file found in a source "
+                   "folder gets a seed derived from this one and its relative path (files differ, the batch "
+                   "is reproducible). Default: fresh randomness each run.")
 @batch_options
 def noise(sources, dest, sigma, absolute, distribution, fraction, direction, seed, **kw):
     """Add reproducible noise to shapes (meshes, polylines, point sets).
