@@ -43,7 +43,7 @@ import importlib  # noqa: E402
 
 import click  # noqa: E402
 
-from smoothcli import __version__
+from smoothcli import __version__  # noqa: E402
 
 # name -> (module, attribute, one-line help shown by `smoothcli --help` without importing the module)
 COMMANDS = {
