@@ -140,7 +140,7 @@ def test_folder_batch_and_jobs_same_bytes(sphere_file, tmp_path):
         assert r.exit_code == 1  # the broken file fails, the others are written
         outs[jobs] = {p: (dest / p).read_bytes() for p in ("a.ply", "sub/b.ply")}
     assert outs[1] == outs[2]
-    assert outs[1]["a.ply"] == outs[1]["sub/b.ply"]  # the same seed for every file
+    assert outs[1]["a.ply"] != outs[1]["sub/b.ply"]  # a seed of its own for every file (from its path)
 
 
 def test_help_has_a_worked_example():
