@@ -48,6 +48,7 @@ from smoothcli import __version__  # noqa: E402
 # name -> (module, attribute, one-line help shown by `smoothcli --help` without importing the module)
 COMMANDS = {
     "noise": ("smoothcli.cli.commands.noise", "noise", "Add reproducible noise to shapes."),
+    "convert": ("smoothcli.cli.commands.convert", "convert", "Re-encode shapes between formats, bit for bit."),
     "info": ("smoothcli.cli.commands.info", "info", "Describe shapes: kind, counts, topology, volume, area."),
     "metrics": ("smoothcli.cli.commands.metrics", "metrics", "Measure shrinkage and error against a reference."),
     "design": ("smoothcli.cli.commands.design", "design", "Design a linear filter: its transfer function."),

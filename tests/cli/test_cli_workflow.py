@@ -162,3 +162,49 @@ def test_demo_and_info_take_q(tmp_path, scans):
     (tmp_path / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n0 0\n")
     r = sc("info", scans / "a.ply", tmp_path / "bad.ply", "-q")
     assert r.returncode == 1 and r.stdout == "" and r.stderr.startswith(str(tmp_path / "bad.ply"))
+
+
+# convert ------------------------------------------------------------------------------------------
+
+def test_convert_round_trips_every_coordinate_bit_for_bit_across_formats(tmp_path):
+    V, F = icosphere(2)
+    V = noisy(V, F, seed=3) * np.pi  # full float64 mantissas
+    src = write(tmp_path / "m.ply", V, F)
+    chain = ["m.obj", "m.off", "m_ascii.stl", "m_ascii.ply", "back.ply"]
+    prev, corners = src, V[F]
+    for name in chain:
+        extra = ["--ascii"] if "ascii" in name else []
+        r = sc("convert", prev, tmp_path / name, *extra)
+        assert r.returncode == 0, r.stderr
+        got, before = read_shape(str(tmp_path / name)), read_shape(str(prev))
+        # STL keeps triangles, not shared vertices (its reader welds them): compare the corners
+        assert np.array_equal(got.vertices, before.vertices) or name.endswith(".stl"), name
+        assert np.array_equal(got.vertices[np.asarray(got.faces)], corners), name
+        prev = tmp_path / name
+    assert (tmp_path / "m_ascii.ply").read_bytes().startswith(b"ply\nformat ascii 1.0\n")
+    assert (tmp_path / "m_ascii.stl").read_bytes().startswith(b"solid")
+    # a format that cannot hold faces fails the file with one line
+    r = sc("convert", src, tmp_path / "m.xyz")
+    assert r.returncode == 1 and "not faces" in r.stderr and not (tmp_path / "m.xyz").exists()
+    # binary STL holds float32: a float64 shape it would round is refused, one line, exit 1
+    r = sc("convert", src, tmp_path / "m.stl")
+    assert r.returncode == 1 and "float32" in r.stderr and not (tmp_path / "m.stl").exists()
+    # a float32 shape goes to binary STL and back to PLY (which keeps float32) exactly
+    V32 = V.astype(np.float32).astype(np.float64)
+    write(tmp_path / "f32.ply", V32, F)
+    assert sc("convert", tmp_path / "f32.ply", tmp_path / "f32.stl", "--binary").returncode == 0
+    assert sc("convert", tmp_path / "f32.stl", tmp_path / "f32_back.ply", "--binary").returncode == 0
+    back = read_shape(str(tmp_path / "f32_back.ply"))
+    assert np.array_equal(back.vertices[np.asarray(back.faces)], V32[F])  # STL's corners, in order
+    assert b"format binary_little_endian" in (tmp_path / "f32_back.ply").read_bytes()[:40]
+
+
+def test_convert_a_folder_with_to_and_jobs(scans, tmp_path):
+    out = tmp_path / "as_off"
+    r = sc("convert", scans, out, "--to", "off", "--jobs", "2")
+    assert r.returncode == 0 and r.stderr.strip() == "smoothcli convert: 3 written"
+    assert listing(out) == ["a.off", "b.off", os.path.join("sub", "c.off")]
+    for rel, new in (("a.ply", "a.off"), ("b.obj", "b.off"), ("sub/c.ply", "sub/c.off")):
+        assert np.array_equal(read_shape(str(scans / rel)).vertices, read_shape(str(out / new)).vertices)
+    r = sc("convert", scans / "a.ply", "-", "-f", "obj")  # to a pipe
+    assert r.returncode == 0 and r.stdout.startswith("v ")
