@@ -208,3 +208,13 @@ def test_convert_a_folder_with_to_and_jobs(scans, tmp_path):
         assert np.array_equal(read_shape(str(scans / rel)).vertices, read_shape(str(out / new)).vertices)
     r = sc("convert", scans / "a.ply", "-", "-f", "obj")  # to a pipe
     assert r.returncode == 0 and r.stdout.startswith("v ")
+
+
+# Unix habits ----------------------------------------------------------------------------------------
+
+def test_a_closed_pipe_downstream_ends_quietly(tmp_path):
+    V, F = icosphere(5)  # ~1 MB of binary PLY: more than a pipe holds, so the write meets the closed end
+    src = write(tmp_path / "big.ply", V, F)
+    r = subprocess.run(["bash", "-c", f"'{EXE}' taubin '{src}' - -f ply | head -c 10 > /dev/null; "
+                        "echo ${PIPESTATUS[0]} >&2"], capture_output=True, text=True)
+    assert r.stderr.strip() in ("0", "141")  # nothing but the exit status: no message, no traceback

@@ -115,6 +115,10 @@ def recording(res: Result, task: Task, opts: BatchOptions):
             warnings.simplefilter("always")
             yield res
         res.notes = [str(w.message) for w in caught if opts.debug or issubclass(w.category, UserWarning)]
+    except BrokenPipeError:
+        if task.output == STDIO:
+            raise  # the reader of our stdout has gone (| head): the run ends quietly (run_batch)
+        res.status, res.message = FAILED, f"{display(task.output)}: broken pipe"
     except Exception as e:  # every failure of one file becomes one line; the batch goes on
         res.status, res.message = classify(e, task)
         if opts.debug and not isinstance(e, (InputError, ParameterError)):

@@ -118,6 +118,24 @@ def run_batch(sources, dest, transform, params: dict, opts: BatchOptions) -> int
             code = exit_code(e)
             err_line(stop_message(opts.prog, code))
             return code
+        except BrokenPipeError:
+            return closed_stdout()
+
+
+SIGPIPE_EXIT = 141  # 128 + SIGPIPE: what a shell reports for a writer whose reader went away
+
+
+def closed_stdout() -> int:
+    """The reader of standard output has gone (``| head``): end quietly, as ``cat`` does, with the
+    SIGPIPE convention's exit code, and point stdout at /dev/null so that Python's flush at exit does
+    not print a second error."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+    return SIGPIPE_EXIT
 
 
 def _run(sources, dest, job, signals):
