@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 
-.PHONY: demo test bench lint samples pictures clean
+.PHONY: demo test bench lint samples pictures man clean
 
 # editable_mode=compat: the editable install is a plain path in a .pth, not an import hook (the hook took
 # 40 ms of start-up before the first line of smoothcli ran: a window where Ctrl-C gave a traceback)
@@ -29,6 +29,10 @@ lint: $(BIN)/smoothcli
 bench: $(BIN)/smoothcli
 	-$(BIN)/python -m pip install -q -e '.[bench]'
 	$(BIN)/python bench/run.py
+
+# man pages (roff) generated from the click commands: man/smoothcli.1, man/smoothcli-COMMAND.1 (man -l man/smoothcli.1)
+man: $(BIN)/smoothcli
+	$(BIN)/python scripts/man.py man
 
 samples: $(BIN)/smoothcli
 	$(BIN)/python scripts/make_samples.py
