@@ -218,3 +218,20 @@ def test_a_closed_pipe_downstream_ends_quietly(tmp_path):
     r = subprocess.run(["bash", "-c", f"'{EXE}' taubin '{src}' - -f ply | head -c 10 > /dev/null; "
                         "echo ${PIPESTATUS[0]} >&2"], capture_output=True, text=True)
     assert r.stderr.strip() in ("0", "141")  # nothing but the exit status: no message, no traceback
+
+
+# 0.3 s: start-up (click, the registry, the command's imports) on a loaded machine. Earlier than Python's
+# own start-up (its site import: 0.05 s at a load of 8 on 2 cores) no program's code runs yet.
+@pytest.mark.parametrize("delay", [0.3, 1.0])
+def test_ctrl_c_from_the_first_instant_exits_130_without_a_traceback(tmp_path, delay):
+    V, F = icosphere(4)
+    src = write(tmp_path / "m.ply", V, F)
+    p = subprocess.Popen([EXE, "laplacian", src, tmp_path / "out.ply", "-n", "1000000", "--lambda", "0.01"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=sigint_default)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    err = err.decode()
+    # 130; or, on a loaded machine, killed by SIGINT before Python started (-2, which a shell shows as 130)
+    assert p.returncode in (130, -signal.SIGINT), (p.returncode, err)
+    assert "Traceback" not in err and "Aborted!" not in err and not (tmp_path / "out.ply").exists()
