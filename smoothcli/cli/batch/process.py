@@ -43,13 +43,13 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
         if task.output == STDIO:
             if sys.stdout is None:
                 raise OSError(errno.EBADF, "standard output is closed", "<stdout>")
-            write_shape(shape, sys.stdout.buffer, format=task.out_format)
+            write_shape(shape, sys.stdout.buffer, format=task.out_format, encoding=task.encoding)
             sys.stdout.buffer.flush()
         else:
             parent = os.path.dirname(task.output)
             if parent:
                 os.makedirs(parent, exist_ok=True)
-            write_shape(shape, task.output)
+            write_shape(shape, task.output, encoding=task.encoding)
 
 
 def read_bytes(task: Task) -> bytes:
@@ -105,7 +105,7 @@ def encode(task: Task, shape) -> bytes:
     from smoothcli.io import format_of, write_shape
 
     stream = io.BytesIO()
-    write_shape(shape, stream, format=task.out_format or format_of(task.output))
+    write_shape(shape, stream, format=task.out_format or format_of(task.output), encoding=task.encoding)
     return stream.getvalue()
 
 
@@ -157,6 +157,10 @@ def recording(res: Result, task: Task, opts: BatchOptions):
             warnings.simplefilter("always")
             yield res
         res.notes = [str(w.message) for w in caught if opts.debug or issubclass(w.category, UserWarning)]
+    except BrokenPipeError:
+        if task.output == STDIO:
+            raise  # the reader of our stdout has gone (| head): the run ends quietly (run_batch)
+        res.status, res.message = FAILED, f"{display(task.output)}: broken pipe"
     except Exception as e:  # every failure of one file becomes one line; the batch goes on
         res.status, res.message = classify(e, task)
         if opts.debug and not isinstance(e, (InputError, ParameterError)):
@@ -187,11 +191,21 @@ class Job:
         return "callback" in sig.parameters or any(
             p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
 
-    def apply(self, shape, callback=None):
-        """The transformed shape (pure: no file is read or written)."""
+    def _takes(self, name) -> bool:
+        try:
+            return name in inspect.signature(self.transform).parameters
+        except (TypeError, ValueError):
+            return False
+
+    def apply(self, shape, callback=None, task=None):
+        """The transformed shape (pure: no file is read or written). A transform with a ``file_key``
+        keyword gets the path of ``task``'s file relative to its source directory (None for a file named
+        on the command line): ``noise`` derives each file's seed from it."""
         kw = dict(self.params)
         if callback is not None:
             kw["callback"] = callback
+        if task is not None and self._takes("file_key"):
+            kw["file_key"] = task.key
         return self.transform(shape, **kw)
 
     def run(self, task: Task, guard=NO_SIGNALS, callback=None) -> Result:
@@ -210,10 +224,10 @@ class Job:
         res = Result(task.index, OK)
         with recording(res, task, self.opts):
             shape = read_source(task)
-            out = self.apply(shape, callback)
-            write_output(task, out, guard)
-            if self.opts.report:
+            out = self.apply(shape, callback, task)
+            if self.opts.report:  # measured before the write: an output on disk always has its row ready
                 res.report = written_entry(task, shape, out, self.params, self.opts)
+            write_output(task, out, guard)
         return res
 
     def run_bytes(self, task: Task, data: bytes):
@@ -238,7 +252,7 @@ class Job:
         payload = None
         with recording(res, task, self.opts):
             shape = decode(task, data)
-            out = self.apply(shape)
+            out = self.apply(shape, task=task)
             payload = encode(task, out)
             if self.opts.report:
                 res.report = written_entry(task, shape, out, self.params, self.opts)

@@ -13,8 +13,10 @@ STDIO = "-"  # standard input as a SOURCE, standard output as DEST
 # Result.status
 OK, SKIPPED, FAILED, USAGE = "ok", "skipped", "failed", "usage"
 # The keyword arguments of a click command that are batch options (see options.batch_options)
-BATCH_KEYS = ("format", "glob", "jobs", "skip_existing", "fail_fast", "quiet", "debug", "report", "executor",
-              "scheduler", "shared_fs")
+BATCH_KEYS = ("format", "glob", "jobs", "skip_existing", "update", "fail_fast", "quiet", "debug", "report", "executor",
+              "scheduler", "shared_fs", "encoding", "to")
+# Result.message of a skipped task: why it was skipped (--skip-existing, --update)
+EXISTS, UP_TO_DATE = "exists", "up to date"
 
 
 class UsageProblem(SmoothcliError):
@@ -28,12 +30,17 @@ class BatchOptions:
     ``executor`` names the executor in :data:`smoothcli.cli.batch.executors.EXECUTORS` that runs the
     tasks (``"local"``: in this process, or a pool of ``jobs`` worker processes; ``"dask"``: a Dask
     cluster at ``scheduler``, whose workers read and write the files themselves with ``shared_fs``).
+    ``update``: skip an output that is not older than its source (``make``, ``cp -u``). ``encoding``:
+    the writers' encoding (``"ascii"`` or ``"binary"`` for PLY and STL; None keeps the source's).
+    ``to``: the format of the outputs written into a DEST directory (their extension replaced; None
+    keeps each source's).
     """
 
     format: str | None = None
     glob: tuple = ()
     jobs: int | None = None
     skip_existing: bool = False
+    update: bool = False
     fail_fast: bool = False
     quiet: bool = False
     debug: bool = False
@@ -42,6 +49,8 @@ class BatchOptions:
     executor: str = "local"
     scheduler: str | None = None
     shared_fs: bool = False
+    encoding: str | None = None
+    to: str | None = None
 
     @classmethod
     def pop_from(cls, kwargs: dict, command: str = "") -> "BatchOptions":
@@ -71,12 +80,15 @@ class Task:
     output: str  # path, or "-" for stdout
     in_format: str | None = None  # the format of stdin (a path's format comes from its extension)
     out_format: str | None = None  # the format of stdout
+    encoding: str | None = None  # the writer's encoding (None: the source's, see io.write_shape)
+    key: str | None = None  # a file found in a source directory: its path relative to it ('/'-separated)
 
 
 @dataclass
 class Result:
     """What became of one task: ``status`` (OK, SKIPPED, FAILED, USAGE), the one-line ``message`` of a
-    failure, its ``trace`` (``--debug``), the ``--report`` entry of a written file, and the ``notes``
+    failure (of a skipped task: why, EXISTS or UP_TO_DATE), its ``trace`` (``--debug``), the ``--report``
+    entry of a written file, and the ``notes``
     (warnings) its transform gave."""
 
     index: int
