@@ -140,6 +140,9 @@ def test_several_sources_into_a_directory_and_a_single_file_dest(tree, tmp_path)
     # like cp: several sources into a name that is no directory (and does not end in '/') is a typo
     r = run("laplacian", tree / "a.obj", tree / "sub" / "c.off", tmp_path / "one.obj", "-q")
     assert r.exit_code == 2 and "is not a directory" in r.stderr and not (tmp_path / "one.obj").exists()
+    # a new name without a mesh extension is the folder the user asks for
+    r = run("laplacian", tree / "a.obj", tree / "sub" / "c.off", tmp_path / "made", "-q")
+    assert r.exit_code == 0 and sorted(files(tmp_path / "made")) == ["a.obj", "c.off"]
     (tmp_path / "exists").mkdir()
     assert run("laplacian", tree / "a.obj", tmp_path / "exists", "-q").exit_code == 0
     assert sorted(files(tmp_path / "exists")) == ["a.obj"]

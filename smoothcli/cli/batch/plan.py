@@ -172,10 +172,25 @@ def _check_command_line(sources, dest, opts):
         raise UsageProblem("SOURCE '-' cannot be combined with other sources or a DEST directory")
     if dest_is_dir and os.path.exists(dest) and not os.path.isdir(dest):
         raise UsageProblem(f"{dest} is not a directory (several sources or a source directory need one)")
-    if len(sources) > 1 and not os.path.isdir(dest) and not dest.endswith(("/", os.sep)):
+    if len(sources) > 1 and not os.path.isdir(dest) and _names_a_file(dest):
         raise UsageProblem(f"target {dest} is not a directory: several sources need an existing directory "
                            f"or a name ending in '/' ({dest.rstrip('/' + os.sep)}/ to create it)")
     return dest_is_dir
+
+
+def _names_a_file(dest: str) -> bool:
+    """Whether a DEST that does not exist names a mesh file (``one.obj``) rather than a folder to
+    create (``out``, ``out/``): several sources into a file name is a mistake (``cp`` refuses it), a new
+    folder is what the user asked for.
+
+    Examples
+    --------
+    >>> _names_a_file("one.obj"), _names_a_file("out"), _names_a_file("out.ply/")
+    (True, False, False)
+    """
+    from smoothcli.io.formats import supported_extensions
+
+    return not dest.endswith(("/", os.sep)) and os.path.splitext(dest)[1].lower() in supported_extensions()
 
 
 def _retyped(path: str, to) -> str:
