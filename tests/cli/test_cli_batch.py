@@ -439,3 +439,17 @@ def test_ctrl_c_during_the_write_keeps_the_old_output(tree, tmp_path, monkeypatc
     r = run("taubin", tree / "b.ply", out / "b.ply")
     assert r.exit_code == 130 and "interrupted; no partial output left" in r.stderr
     assert os.listdir(out) == ["b.ply"] and (out / "b.ply").read_bytes() == b"the previous output\n"
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs on this platform")
+def test_a_fifo_in_a_source_folder_is_skipped_with_a_note_never_read(tree, tmp_path):
+    # opening a FIFO blocks until a writer comes: a walk that read it would hang the batch for ever
+    os.mkfifo(tree / "pipe.ply")
+    r = run("laplacian", tree, tmp_path / "out", "-q")
+    assert f"note: {tree / 'pipe.ply'}: is a FIFO, not a regular file: skipped" in r.stderr
+    assert r.stderr.count("pipe.ply") == 1 and not (tmp_path / "out" / "pipe.ply").exists()  # no failure line
+    assert (tmp_path / "out" / "a.obj").exists()
+    for command in (("info", str(tree), "--json"), ("metrics", str(tree / "a.obj"), str(tree), "--json")):
+        p = subprocess.run([sys.executable, "-m", "smoothcli", *command], capture_output=True, text=True,
+                           timeout=60)
+        assert "is a FIFO, not a regular file: skipped" in p.stderr and "Traceback" not in p.stderr

@@ -118,9 +118,28 @@ def walk(root: str, patterns=(), exts=None) -> list:
             if name.startswith("."):
                 continue
             rel = os.path.relpath(os.path.join(dirpath, name), root).replace(os.sep, "/")
-            if matches(rel, patterns, exts):
+            if matches(rel, patterns, exts) and _regular_or_skipped(os.path.join(dirpath, name)):
                 found.append(rel)
     return sorted(found)
+
+
+def _regular_or_skipped(path: str) -> bool:
+    """Whether a file found in a folder is taken: a FIFO, socket or device would block or never end a
+    read, so it is left out with a note (named on the command line, it is read as a stream with -f).
+    A dangling link is taken, to fail with its own message."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return True
+    if stat.S_ISREG(mode):
+        return True
+    from smoothcli.cli.output import err_line
+
+    kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a special file"
+    err_line(f"note: {path}: is {kind}, not a regular file: skipped")
+    return False
 
 
 def supported_files(root: str) -> list:
