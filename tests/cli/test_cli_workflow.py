@@ -235,3 +235,37 @@ def test_ctrl_c_from_the_first_instant_exits_130_without_a_traceback(tmp_path, d
     # 130; or, on a loaded machine, killed by SIGINT before Python started (-2, which a shell shows as 130)
     assert p.returncode in (130, -signal.SIGINT), (p.returncode, err)
     assert "Traceback" not in err and "Aborted!" not in err and not (tmp_path / "out.ply").exists()
+
+
+# binary output to a terminal -------------------------------------------------------------------------
+
+def on_a_terminal(*args):
+    """Run smoothcli with stdout on a pseudo-terminal; (exit code, stderr, what the terminal got)."""
+    import threading
+
+    master, slave = os.openpty()
+    got = bytearray()
+
+    def drain():  # read while the child writes, or a full terminal buffer blocks it
+        try:
+            while chunk := os.read(master, 65536):
+                got.extend(chunk)
+        except OSError:  # the child closed its side
+            pass
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    p = subprocess.run([EXE, *map(str, args)], stdout=slave, stderr=subprocess.PIPE, timeout=120)
+    os.close(slave)
+    reader.join(5)
+    os.close(master)
+    return p.returncode, p.stderr.decode(), bytes(got)
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="no pseudo-terminals on this platform")
+def test_binary_output_is_not_written_to_a_terminal_text_is(scans):
+    rc, err, got = on_a_terminal("taubin", scans / "a.ply", "-", "-f", "ply")  # a binary PLY source
+    assert rc == 1 and err.startswith("<stdout>: is a terminal: binary PLY is not written there")
+    assert err.count("\n") <= 2 and "Traceback" not in err and b"\0" not in got
+    rc, err, got = on_a_terminal("taubin", scans / "b.obj", "-", "-f", "obj")  # text goes through
+    assert rc == 0 and err == "" and got.count(b"\nv ") + got.startswith(b"v ") >= 100

@@ -43,6 +43,9 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
         if task.output == STDIO:
             if sys.stdout is None:
                 raise OSError(errno.EBADF, "standard output is closed", "<stdout>")
+            if _is_terminal(sys.stdout):
+                _write_text_to_terminal(shape, task)
+                return
             write_shape(shape, sys.stdout.buffer, format=task.out_format, encoding=task.encoding)
             sys.stdout.buffer.flush()
         else:
@@ -50,6 +53,31 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
             if parent:
                 os.makedirs(parent, exist_ok=True)
             write_shape(shape, task.output, encoding=task.encoding)
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _write_text_to_terminal(shape, task: Task) -> None:
+    """Write to a terminal only what is text: binary PLY or STL would garble it (as gzip, refuse it
+    with a hint); an ASCII encoding is written as usual."""
+    from smoothcli.io import write_shape
+
+    buffer = io.BytesIO()
+    write_shape(shape, buffer, format=task.out_format, encoding=task.encoding)
+    data = buffer.getvalue()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError("<stdout>", f"is a terminal: binary {task.out_format.upper()} is not written there "
+                                     "(redirect it: > out.ply or | ...; or ask for text: --ascii where "
+                                     "the command has it)") from None
+    sys.stdout.buffer.write(data)
+    sys.stdout.buffer.flush()
 
 
 def read_bytes(task: Task) -> bytes:
