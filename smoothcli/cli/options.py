@@ -57,7 +57,15 @@ class GroupedOption(click.Option):
 
 
 class GroupedCommand(click.Command):
-    """A command whose ``--help`` lists options by section, in the order the sections first appear."""
+    """A command whose ``--help`` lists options by section, in the order the sections first appear;
+    options without a group are listed under ``own_group`` (the command's own parameters)."""
+
+    own_group = "Other options"
+
+    def __init__(self, *args, own_group=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        if own_group:
+            self.own_group = own_group
 
     def format_options(self, ctx, formatter):
         sections: dict = {}
@@ -66,7 +74,7 @@ class GroupedCommand(click.Command):
                 continue
             record = param.get_help_record(ctx)
             if record is not None:
-                sections.setdefault(getattr(param, "group", None) or "Other options", []).append(record)
+                sections.setdefault(getattr(param, "group", None) or self.own_group, []).append(record)
         for name, rows in sections.items():
             with formatter.section(name):
                 formatter.write_dl(rows)

@@ -5,10 +5,10 @@ import sys
 
 import click
 
-from smoothcli.cli.options import batch_options, sources_dest
+from smoothcli.cli.options import GroupedCommand, batch_options, sources_dest
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(cls=GroupedCommand, own_group="Noise", context_settings={"help_option_names": ["-h", "--help"]})
 @sources_dest
 @click.option("--sigma", type=click.FloatRange(min=0), default=0.2, show_default=True,
               help="RMS displacement of a moving vertex, in mean edge lengths (>= 0). Points without edges: "
