@@ -40,12 +40,12 @@ samples: $(BIN)/smoothcli
 # The README's pictures (committed under docs/pictures/, small palette PNGs): the demo sphere, and a
 # CAD part from ../shared/meshes (skipped where that folder is absent) smoothed by each command in
 # CAD_FILTERS, each run as `smoothcli NAME NOISY OUT -q $(NAME_ARGS)` (e.g. taubin_ARGS="-n 20").
-# Add a filter by naming it:  make pictures CAD_FILTERS="taubin denoise"
+# Choose the filters by naming them:  make pictures CAD_FILTERS="taubin hc denoise"
 PICTURES    = docs/pictures
 PICTURE_TMP = build/pictures
 CAD_CLEAN   = ../shared/meshes/fandisk_gd_clean.obj
 CAD_NOISY   = ../shared/meshes/fandisk_gd_noisy0.3.obj
-CAD_FILTERS = taubin
+CAD_FILTERS = taubin denoise
 RENDER      = $(BIN)/smoothcli render --palette --size 320x240
 cad_outputs = $(foreach f,$(CAD_FILTERS),$(PICTURE_TMP)/fandisk_$(f).obj)
 cad_labels  = --label noisy $(foreach f,$(CAD_FILTERS),--label $(f))
@@ -54,8 +54,9 @@ demo_dir    = $(PICTURE_TMP)/demo
 pictures: $(BIN)/smoothcli
 	@mkdir -p $(PICTURES) $(PICTURE_TMP)
 	$(BIN)/smoothcli demo --output $(demo_dir) --json > /dev/null
-	$(RENDER) $(foreach s,noisy laplacian taubin cotangent,$(demo_dir)/sphere_$(s).ply) \
+	$(RENDER) $(foreach s,noisy laplacian taubin cotangent hc sinc,$(demo_dir)/sphere_$(s).ply) \
 	  --reference $(demo_dir)/sphere_clean.ply --label noisy --label Laplacian --label Taubin --label cotangent \
+	  --label HC --label 'windowed sinc' \
 	  -o $(PICTURES)/sphere_distance.png
 ifneq ($(wildcard $(CAD_NOISY)),)
 	$(MAKE) --no-print-directory $(cad_outputs)

@@ -54,8 +54,13 @@ def figures(clean, X, F, seconds):
     ev = metrics.ev(C, Fc, X, F) * bbox_diagonal(C) / mean_edge_length(C, Fc)
     return {"normal_error_deg": round(n["normal_error_deg"], 3),
             "normal_error_rms_deg": round(n["normal_error_rms_deg"], 3),
-            "ev_edge": round(float(ev), 4), "volume_ratio": round(metrics.volume(X, F) / metrics.volume(C, Fc), 5),
+            "ev_edge": round(float(ev), 4), "volume_ratio": _ratio(metrics.volume(X, F), metrics.volume(C, Fc)),
             "seconds": round(seconds, 3)}
+
+
+def _ratio(a, b):
+    """a / b to 5 digits, or None where a volume is undefined (an open scan such as the bunny)."""
+    return None if a is None or b is None or b == 0 else round(a / b, 5)
 
 
 def timed(f):
