@@ -430,6 +430,11 @@ def test_read_only_destination_for_a_real_non_root_user(shared_tmp):
         parents.append(parents[-1].parent)
     if os.geteuid() == 0 and not all(os.stat(p).st_mode & 0o001 for p in parents):
         pytest.skip("the temporary folder is not reachable by another user")
+    if os.geteuid() == 0:  # the interpreter's packages may sit in a folder only root can read (a private venv)
+        probe = subprocess.run(cmd[:4] + [sys.executable, "-c", "import numpy, smoothcli.io"], capture_output=True,
+                               env=env, timeout=60)
+        if probe.returncode != 0:
+            pytest.skip("this interpreter's packages are not readable by another user")
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines() == [f"{ro / 'protected.ply'}: cannot write: permission denied (the file is read-only)",
