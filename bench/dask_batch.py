@@ -21,33 +21,19 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
 from meshes import add_noise, icosphere, write_ply64  # noqa: E402
+from process import exe as _exe  # noqa: E402
+from process import wall as _wall  # noqa: E402
 
 from smoothcli.cli.batch.dask_executor import local_cluster  # noqa: E402
 
 SIZES = {"small": 4, "large": 7}  # icosphere subdivisions: 2,562 and 163,842 vertices
 WORKERS = 2
-
-
-def _exe():
-    here = os.path.join(os.path.dirname(sys.executable), "smoothcli")
-    return here if os.path.exists(here) else shutil.which("smoothcli")
-
-
-def _wall(cmd):
-    t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True)
-    dt = time.perf_counter() - t0
-    if p.returncode:
-        raise RuntimeError(f"{' '.join(map(str, cmd))} failed ({p.returncode}): {p.stderr.decode()[-400:]}")
-    return dt
 
 
 def _folder(work, name, subdivisions, files):

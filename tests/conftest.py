@@ -94,3 +94,17 @@ def engine(request, monkeypatch):
 def compiled(request, monkeypatch):
     """The compiled back end only, on one thread and in three row blocks (skipped without numba)."""
     return _use_engine(monkeypatch, request.param)
+
+
+def face_plane_radius(V, F):
+    """Smallest distance from the origin to a face plane: the radius of a ball inside a convex mesh."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return float(np.min(np.abs(np.einsum("ij,ij->i", n, V[F[:, 0]]))))
+
+
+def polygon(n, r=1.0, closed=True):
+    t = 2 * np.pi * np.arange(n) / n
+    V = r * np.column_stack([np.cos(t), np.sin(t)])
+    line = np.arange(n + 1) % n if closed else np.arange(n)
+    return V, [line]

@@ -4,7 +4,7 @@ Hausdorff guarantee hausdorff <= H <= hausdorff + bound, and scale invariance.""
 import numpy as np
 import pytest
 import trimesh
-from conftest import icosphere, noisy
+from conftest import face_plane_radius, icosphere, noisy, polygon
 from scipy.spatial import cKDTree
 
 from smoothcli.analysis import distance as D
@@ -12,20 +12,6 @@ from smoothcli.analysis import metrics as M
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.geometry import bbox_diagonal
 from smoothcli.mesh.shape import Shape
-
-
-def face_plane_radius(V, F):
-    """Smallest distance from the origin to a face plane: the radius of a ball inside a convex mesh."""
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return float(np.min(np.abs(np.einsum("ij,ij->i", n, V[F[:, 0]]))))
-
-
-def polygon(n, r=1.0, closed=True):
-    t = 2 * np.pi * np.arange(n) / n
-    V = r * np.column_stack([np.cos(t), np.sin(t)])
-    line = np.arange(n + 1) % n if closed else np.arange(n)
-    return V, [line]
 
 
 def brute_distance(P, V, F):

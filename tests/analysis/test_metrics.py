@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import trimesh
-from conftest import grid, icosphere, noisy, torus
+from conftest import face_plane_radius, grid, icosphere, noisy, polygon, torus
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -12,20 +12,6 @@ from smoothcli.mesh.shape import Shape
 
 CUBE_V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1.0]])
 CUBE_QUADS = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
-
-
-def face_plane_radius(V, F):
-    """Smallest distance from the origin to a face plane: the radius of a ball inside a convex mesh."""
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return float(np.min(np.abs(np.einsum("ij,ij->i", n, V[F[:, 0]]))))
-
-
-def polygon(n, r=1.0, closed=True):
-    t = 2 * np.pi * np.arange(n) / n
-    V = r * np.column_stack([np.cos(t), np.sin(t)])
-    line = np.arange(n + 1) % n if closed else np.arange(n)
-    return V, [line]
 
 
 # --- sizes ----------------------------------------------------------------------------------------
