@@ -232,11 +232,14 @@ class ShapeIndex:
         self.dim = V.shape[1]
         tri = c.triangles() if c.has_faces else np.zeros((0, 3), dtype=np.int64)
         seg = [c.segments] if c.has_segments else []
+        # the primitive id of each (fan) triangle of ``cells``, -1 for a sliver (measured by its sides)
+        self.triangle_ids = np.arange(len(tri))
         if len(tri):
             e0, e1 = V[tri[:, 1]] - V[tri[:, 0]], V[tri[:, 2]] - V[tri[:, 0]]
             g00, g01, g11 = _dot(e0, e0), _dot(e0, e1), _dot(e1, e1)
             proper = g00 * g11 - g01 * g01 > _SLIVER * g00 * g11
             if not proper.all():
+                self.triangle_ids = np.where(proper, np.cumsum(proper) - 1, -1)
                 bad = tri[~proper]
                 seg.append(np.concatenate([bad[:, [0, 1]], bad[:, [1, 2]], bad[:, [2, 0]]]))
                 tri, e0, e1, g00, g01, g11 = (x[proper] for x in (tri, e0, e1, g00, g01, g11))
@@ -350,35 +353,53 @@ class ShapeIndex:
         >>> idx.pair_distance(np.array([[0.2, 0.2, -3.0]]), np.array([0])).tolist()
         [3.0]
         """
-        P = _as_V(P)
+        return np.sqrt(self._pair_dist2(_as_V(P), ids))
+
+    def _pair_dist2(self, P, ids) -> np.ndarray:
+        """The squared distances of :meth:`pair_distance`, exactly as the searches compute them."""
         ids = np.asarray(ids, dtype=np.int64)
         out = np.empty(len(P))
         if len(self.groups) == 1:
             g = self.groups[0]
+            kernel = self._kernel(g)
+            if kernel is not None:  # the compiled measure of one candidate per point: its distance
+                out.fill(np.inf)
+                n = len(P)
+                kernel(P, np.arange(n), np.zeros((n, 1)), np.arange(n).reshape(n, 1), np.zeros(n), ids,
+                       g["a"], g["e0"], g["e1"], g["g00"], g["g01"], g["g11"], g["normal"], out,
+                       np.zeros(n, dtype=np.int64), 0)
+                return out
             for lo in range(0, len(P), _PAIRS):
                 sl = slice(lo, lo + _PAIRS)
                 out[sl] = g["dist2"](g, P[sl], ids[sl])
-            return np.sqrt(out, out=out)
+            return out
         gid = np.searchsorted(self.offsets, ids, side="right") - 1
         for gi, g in enumerate(self.groups):
             sel = np.flatnonzero(gid == gi)
             for lo in range(0, len(sel), _PAIRS):
                 s = sel[lo:lo + _PAIRS]
                 out[s] = g["dist2"](g, P[s], ids[s] - self.offsets[gi])
-        return np.sqrt(out, out=out)
+        return out
 
     def distance(self, P) -> np.ndarray:
         """Exact distance from each point of ``P`` ((p, d) array) to the shape."""
         return self.nearest(P)[0]
 
-    def nearest(self, P):
+    def nearest(self, P, seed=None):
         """Exact distance from each point of ``P`` ((p, d) array) to the shape, and the id of a
-        nearest primitive (for :meth:`pair_distance`)."""
+        nearest primitive (for :meth:`pair_distance`). ``seed``: a primitive id per point, likely
+        near it (a neighbour's nearest one): its distance bounds the search from the start, which
+        then visits fewer samples (the answer is the same distance)."""
         P = _as_V(P)
         if P.shape[1] != self.dim:
             raise ParameterError(f"points are {P.shape[1]}D, the shape is {self.dim}D")
         best2 = np.full(len(P), np.inf)  # squared distances
         arg = np.zeros(len(P), dtype=np.int64)
+        if seed is not None:  # -1: no seed for that point
+            seed = np.asarray(seed, dtype=np.int64)
+            has = np.flatnonzero(seed >= 0)
+            best2[has] = self._pair_dist2(P[has], seed[has])
+            arg[has] = seed[has]
         for t in self.trees:
             self._search(t, P, best2, arg)
         return np.sqrt(best2), arg
@@ -468,6 +489,26 @@ class ShapeIndex:
         better = low < best2[rows]
         best2[rows[better]] = low[better]
         arg[rows[better]] = self.offsets[t["group"]] + prim[first[better]]
+
+
+def preload(triangles: int = 0) -> None:
+    """Import what distance searches need (before forking workers: each then has it at no cost):
+    scipy's KD-tree, and the compiled refinement when a run measures at least
+    :data:`COMPILED_FROM` triangles in all (its import then pays for itself).
+
+    Examples
+    --------
+    >>> preload()
+    >>> "scipy.spatial" in sys.modules
+    True
+    """
+    import scipy.spatial  # noqa: F401
+
+    if triangles >= COMPILED_FROM and policy.mode() != "scipy" and policy.numba_available():
+        try:
+            import smoothcli.analysis._distance_numba  # noqa: F401
+        except Exception:  # a broken numba install: the numpy form
+            pass
 
 
 def distance_to_shape(points, V, cells=None) -> np.ndarray:
@@ -563,6 +604,10 @@ def _quadrature(V, c, samples):
         ref = np.flatnonzero(c.referenced())
         return V[ref], _vertex_weights(V, c)[ref], False
     T, S = V[tri], V[seg]
+    if len(tri) + len(seg) == samples:  # one point each: no room to cut any face
+        lengths = np.linalg.norm(S[:, 1] - S[:, 0], axis=1) if len(seg) else np.zeros(0)
+        return (np.concatenate([T.mean(axis=1), S.mean(axis=1)]),
+                np.concatenate([triangle_areas(V, tri), lengths]), True)
     lt, ls = _longest_side(T), _longest_side(S)
 
     def cuts(h):
@@ -676,11 +721,13 @@ def _children(X, D, A, L, index, levels):
     sides, (centroid distances, primitives)."""
     t, k, d = X.shape
     table = X.reshape(-1, d)  # every corner point; the children's corners index it
+    near_of = A.ravel()  # a primitive near each point of table (its corner's nearest): search seeds
     ci = np.arange(t * k).reshape(t, k)
     for _ in range(levels):
         n, p = len(table), len(ci)
         sides = [(0, 1), (1, 2), (2, 0)] if k == 3 else [(0, 1)]
         table = np.concatenate([table] + [(table[ci[:, i]] + table[ci[:, j]]) / 2 for i, j in sides])
+        near_of = np.concatenate([near_of] + [near_of[ci[:, i]] for i, _ in sides])
         m = [n + j * p + np.arange(p) for j in range(len(sides))]
         if k == 3:
             a, b, c = ci[:, 0], ci[:, 1], ci[:, 2]
@@ -691,7 +738,8 @@ def _children(X, D, A, L, index, levels):
         L = np.tile(L / 2, len(kids))
     Xc = table[ci]
     new = table[t * k:]
-    dist, near = index.nearest(np.concatenate([new, Xc.mean(axis=1)]))
+    dist, near = index.nearest(np.concatenate([new, Xc.mean(axis=1)]),
+                               seed=np.concatenate([near_of[t * k:], near_of[ci[:, 0]]]))
     Dall = np.concatenate([D.ravel(), dist[:len(new)]])
     Aall = np.concatenate([A.ravel(), near[:len(new)]])
     return Xc, Dall[ci], Aall[ci], L, (dist[len(new):], near[len(new):])
@@ -703,9 +751,10 @@ def _cut_cost(k, levels):
     return 2 * kids - 1
 
 
-def _one_sided(V, c, index, samples, tol, refine=True):
+def _one_sided(V, c, index, samples, tol, refine=True, same=False):
     """One-sided figures and the exact distance of every vertex (0 where unreferenced): a dict with
-    ``max``, ``upper``, ``mean`` and ``vertex`` (the per-vertex distances)."""
+    ``max``, ``upper``, ``mean`` and ``vertex`` (the per-vertex distances). ``same``: ``index``'s
+    shape has the connectivity ``c`` too (a smoothing's source and output), which seeds the searches."""
     if not c.has_faces and not c.has_segments:
         d = index.distance(V)
         return {"max": float(d.max()), "upper": float(d.max()), "mean": float(d.mean()), "vertex": d}
@@ -716,12 +765,22 @@ def _one_sided(V, c, index, samples, tol, refine=True):
     Q, W, one_each = _quadrature(V, c, max(samples // 8, len(tri) + len(seg), 1))
     if not one_each:  # the leaves' centroids are searched too
         Q = np.concatenate([Q, V[tri].mean(axis=1), V[seg].mean(axis=1)])
-    dist, near = index.nearest(np.concatenate([V[ref], Q]))  # one search for every point
+    # The vertices first, then the other points, each seeded with a primitive near it (a search
+    # bounded from the start visits fewer samples): a vertex with a face of the other shape that has
+    # it too (same connectivity), a face's centroid with that face there, else its first corner's.
+    vseed = None
+    if same and len(tri):
+        tri_of = np.full(len(V), -1)
+        for j in range(3):
+            tri_of[tri[:, j]] = np.arange(len(tri))
+        vseed = np.where(tri_of >= 0, index.triangle_ids[np.maximum(tri_of, 0)], -1)[ref]
     dv, av = np.zeros(len(V)), np.zeros(len(V), dtype=np.int64)
-    dv[ref], av[ref] = dist[:len(ref)], near[:len(ref)]
-    dq, aq = dist[len(ref):], near[len(ref):]
+    dv[ref], av[ref] = index.nearest(V[ref], seed=vseed)
+    cseed = [index.triangle_ids if same else av[tri[:, 0]], av[seg[:, 0]]]
+    qseed = np.concatenate(cseed if one_each else [np.full(len(Q) - len(tri) - len(seg), -1)] + cseed)
+    dq, aq = index.nearest(Q, seed=qseed)
     mean = float(np.sum(W * dq[:len(W)]) / W.sum()) if W.sum() > 0 else float(dq[:len(W)].mean())
-    best = float(dist.max())
+    best = max(float(dv.max()) if len(dv) else 0.0, float(dq.max()) if len(dq) else 0.0)
     out = {"max": best, "upper": best, "mean": mean, "vertex": dv}
     if not refine:
         return out
@@ -827,8 +886,9 @@ def two_sided(Vr, cr, Vc, cc, samples=DEFAULT_SAMPLES, *, index_r=None, index_c=
     tol = 1e-4 * diag
     index_r = ShapeIndex(Vr, cr) if index_r is None else index_r
     index_c = ShapeIndex(Vc, cc) if index_c is None else index_c
-    rc = _one_sided(Vr, cr, index_c, samples, tol, refine)
-    cr_ = _one_sided(Vc, cc, index_r, samples, tol, refine)
+    same = cr is cc  # one Cells for both: the same connectivity (see metrics.compare)
+    rc = _one_sided(Vr, cr, index_c, samples, tol, refine, same)
+    cr_ = _one_sided(Vc, cc, index_r, samples, tol, refine, same)
     h = max(rc["max"], cr_["max"])
     figures = {
         "hausdorff": h,

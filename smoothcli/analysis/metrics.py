@@ -89,12 +89,14 @@ from smoothcli.analysis.metric_keys import (  # noqa: F401  (part of this module
     DEFAULT_SAMPLES,
     DISTANCE_KEYS,
     KEYS,
+    REPORT_KEYS,
 )
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.cells import as_cells
 from smoothcli.mesh.geometry import as_vertices as _as_V  # noqa: F401  (figures of this module too)
 from smoothcli.mesh.geometry import (
     bbox_diagonal,
+    cross,
     face_area_vectors,
     lumped_mass,
     mean_edge_length,  # noqa: F401  (a figure of this module too)
@@ -311,18 +313,19 @@ def displacements(V_reference, V_candidate, edge_length=None) -> dict:
     return _displacements(A / s, B / s, rel, s)
 
 
-def _face_angles(Vr, faces_r, Vc, faces_c):
+def _face_angles(Vr, faces_r, Vc, faces_c, n=None, m=None):
     """The angle (radians) between the unit normals of each face not degenerate in either shape,
-    or None (different face counts, no faces, none usable)."""
+    or None (different face counts, no faces, none usable); ``n``, ``m``: the area vectors, when
+    already computed."""
     if len(faces_r) != len(faces_c) or not len(faces_r):
         return None
-    n = face_area_vectors(Vr, faces_r)
-    m = face_area_vectors(Vc, faces_c)
+    n = face_area_vectors(Vr, faces_r) if n is None else n
+    m = face_area_vectors(Vc, faces_c) if m is None else m
     ok = np.any(n != 0, axis=1) & np.any(m != 0, axis=1)
     if not ok.any():
         return None
     n, m = unit_rows(n[ok]), unit_rows(m[ok])  # unit first: no overflow or underflow in the products
-    return np.arctan2(np.linalg.norm(np.cross(n, m), axis=1), np.einsum("ij,ij->i", n, m))
+    return np.arctan2(np.linalg.norm(cross(n, m), axis=1), np.einsum("ij,ij->i", n, m))
 
 
 def normal_errors(V_reference, faces_reference, V_candidate, faces_candidate=None) -> dict:
@@ -500,6 +503,26 @@ def _check_keys(keys):
     return keys
 
 
+NORMAL_KEYS = ("normal_error_deg", "normal_error_rms_deg", "flipped_faces")
+
+
+def _triangles_3d(shape) -> bool:
+    f = shape.faces
+    return (shape.vertices.shape[1] == 3 and isinstance(f, np.ndarray) and f.dtype != object and f.ndim == 2
+            and f.shape[1] == 3 and len(f) > 0 and not shape.lines)
+
+
+def _same_connectivity(a, b) -> bool:
+    """Whether two shapes have the same faces and polylines (index for index)."""
+    if a.faces is b.faces and a.lines is b.lines:
+        return True
+    fa, fb = a.faces, b.faces
+    if not (isinstance(fa, np.ndarray) and isinstance(fb, np.ndarray) and fa.dtype != object
+            and fb.dtype != object and np.array_equal(fa, fb)):
+        return False
+    return len(a.lines) == len(b.lines) and all(np.array_equal(x, y) for x, y in zip(a.lines, b.lines, strict=True))
+
+
 def _clean(k, v):
     """A figure as reported: None where it does not apply or is not finite; counts as int."""
     if v is None or not math.isfinite(v):
@@ -551,7 +574,8 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
     if Vr.shape[1] != Vc.shape[1]:
         raise ParameterError(f"the candidate is {Vc.shape[1]}D and the reference {Vr.shape[1]}D")
     cr = as_cells(reference.cells(), len(Vr))
-    cc = as_cells(candidate.cells(), len(Vc))
+    # a smoothing's output keeps its source's connectivity: its edges and closedness are found once
+    cc = cr if len(Vr) == len(Vc) and _same_connectivity(reference, candidate) else as_cells(candidate.cells(), len(Vc))
     s = unit_scale(Vr if len(Vr) else Vc)
     R, C = Vr / s, Vc / s
     out = {}
@@ -559,8 +583,17 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
         vr, vc = _volume(R, cr), _volume(C, cc)
         out["volume_reference"], out["volume_candidate"] = _times(vr, s, 3), _times(vc, s, 3)
         out["volume_ratio"] = _ratio(vc, vr)
+    # 3D triangles: each face's area vector once, for its area and its normal (the same bits as
+    # triangle_areas and face_area_vectors give)
+    fav = {}
+    if _triangles_3d(reference) and _triangles_3d(candidate) and W & {"area_ratio", *NORMAL_KEYS}:
+        fav = {"r": face_area_vectors(R, reference.faces), "c": face_area_vectors(C, candidate.faces)}
     if "area_ratio" in W:
-        out["area_ratio"] = _ratio(_area(C, cc), _area(R, cr))
+        if fav:
+            out["area_ratio"] = _ratio(float((0.5 * np.linalg.norm(fav["c"], axis=1)).sum()),
+                                       float((0.5 * np.linalg.norm(fav["r"], axis=1)).sum()))
+        else:
+            out["area_ratio"] = _ratio(_area(C, cc), _area(R, cr))
     if "length_ratio" in W:
         out["length_ratio"] = _ratio(_length(C, cc), _length(R, cr))
     if "enclosed_area_ratio" in W and not cr.has_faces and not cc.has_faces:
@@ -578,8 +611,8 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
         h = float(np.linalg.norm(R[e[:, 1]] - R[e[:, 0]], axis=1).mean()) if len(e) else None
         out.update(_displacements(R, C, h, s))
     same_faces = reference.n_faces > 0 and reference.n_faces == candidate.n_faces
-    if W & {"normal_error_deg", "normal_error_rms_deg", "flipped_faces"} and same_faces and Vr.shape[1] in (2, 3):
-        out.update(_normal_figures(_face_angles(R, reference.faces, C, candidate.faces)))
+    if W & set(NORMAL_KEYS) and same_faces and Vr.shape[1] in (2, 3):
+        out.update(_normal_figures(_face_angles(R, reference.faces, C, candidate.faces, fav.get("r"), fav.get("c"))))
     two = W & {"hausdorff", "mean_surface_distance", "hausdorff_relative", "hausdorff_sampling_bound"}
     want_ev = "ev" in W and same_faces and cr.has_faces and cc.has_faces
     if two or want_ev:

@@ -69,6 +69,24 @@ def degenerate(double_area, squared_sides) -> np.ndarray:
     return ~(np.asarray(double_area) > DEGENERATE_REL * np.asarray(squared_sides))
 
 
+def cross(u, v) -> np.ndarray:
+    """Row-by-row cross product of ``(m, 3)`` arrays: the same bits as ``np.cross``, without its
+    axis shuffling (twice as fast on the few thousand rows of a small mesh).
+
+    Examples
+    --------
+    >>> cross(np.array([[1., 0, 0]]), np.array([[0., 1, 0]])).tolist()
+    [[0.0, 0.0, 1.0]]
+    """
+    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    np.subtract(u1 * v2, u2 * v1, out=out[..., 0])
+    np.subtract(u2 * v0, u0 * v2, out=out[..., 1])
+    np.subtract(u0 * v1, u1 * v0, out=out[..., 2])
+    return out
+
+
 def cross_norm(u, v) -> np.ndarray:
     """``|u x v|`` row by row in any dimension (the Gram determinant outside 3D).
 
@@ -78,7 +96,7 @@ def cross_norm(u, v) -> np.ndarray:
     [2.0]
     """
     if u.shape[1] == 3:
-        return np.linalg.norm(np.cross(u, v), axis=1)
+        return np.linalg.norm(cross(u, v), axis=1)
     uu = np.einsum("ij,ij->i", u, u)
     vv = np.einsum("ij,ij->i", v, v)
     uv = np.einsum("ij,ij->i", u, v)
@@ -124,7 +142,7 @@ def signed_volume(V, triangles) -> float:
     terms = np.empty(len(t))  # each triangle's term computed in blocks, then one sum as before
     for lo in range(0, len(t), _BLOCK):
         s = t[lo:lo + _BLOCK]
-        terms[lo:lo + len(s)] = np.einsum("ij,ij->i", V[s[:, 0]], np.cross(V[s[:, 1]], V[s[:, 2]]))
+        terms[lo:lo + len(s)] = np.einsum("ij,ij->i", V[s[:, 0]], cross(V[s[:, 1]], V[s[:, 2]]))
     return float(terms.sum() / 6.0)
 
 
@@ -221,7 +239,7 @@ def face_area_vectors(V, faces) -> np.ndarray:
     for rows, f in groups:
         acc = np.zeros((len(f), 3))
         for i in range(1, f.shape[1] - 1):  # a loop over corners of one arity, not over faces
-            acc += np.cross(V[f[:, i]] - V[f[:, 0]], V[f[:, i + 1]] - V[f[:, 0]])
+            acc += cross(V[f[:, i]] - V[f[:, 0]], V[f[:, i + 1]] - V[f[:, 0]])
         out[rows] = acc
     return out
 

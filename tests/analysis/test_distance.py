@@ -56,6 +56,47 @@ def test_shape_index_exact_against_brute_force():
     assert np.array_equal(idx.distance(P), got)
 
 
+def test_seeded_search_gives_the_same_distances_as_an_unseeded_one():
+    """A seed (a primitive per point, -1 for none) only bounds the search: the distances are the
+    same bits, and the id returned still names a nearest primitive. Seeds that are far from the
+    point (random ones) and slivers (whose triangle id is -1: measured by their sides) included."""
+    rng = np.random.default_rng(7)
+    V, F = icosphere(2)
+    V = noisy(V, F, 0.3)
+    n = len(V)
+    V = np.vstack([V, [[2, 2, 2], [3, 3, 3]]])
+    F = np.vstack([F, [[n, n + 1, n + 1]]])  # a sliver: measured by its sides
+    idx = D.ShapeIndex(V, F)
+    assert idx.triangle_ids[-1] == -1 and np.array_equal(idx.triangle_ids[:-1], np.arange(len(F) - 1))
+    P = rng.normal(size=(400, 3)) * rng.uniform(0.1, 3, (400, 1))
+    plain, _ = idx.nearest(P)
+    n_prim = int(idx.offsets[-1])
+    for seed in (rng.integers(0, n_prim, len(P)), np.where(rng.random(len(P)) < 0.5, -1, 0),
+                 idx.nearest(P)[1]):
+        got, ids = idx.nearest(P, seed=seed)
+        assert np.array_equal(got, plain)
+        assert np.array_equal(idx.pair_distance(P, ids), got)
+
+
+def test_same_connectivity_seeds_change_no_figure():
+    """compare() builds one Cells for a source and its smoothed output, which seeds the searches with
+    the partner faces; every figure is the same bits as when the two are taken as unrelated shapes."""
+    V, F = icosphere(3)
+    ref = Shape(V, F)
+    cand = Shape(noisy(V, F, 0.4, seed=3), F.copy())
+    seeded = M.compare(ref, cand)
+    import smoothcli.analysis.metrics as metrics_module
+
+    original = metrics_module._same_connectivity
+    try:
+        metrics_module._same_connectivity = lambda a, b: False
+        unrelated = M.compare(ref, cand)
+    finally:
+        metrics_module._same_connectivity = original
+    assert seeded == unrelated
+    assert seeded["hausdorff"] > 0 and seeded["hausdorff"] <= seeded["max_displacement"]
+
+
 def test_shape_index_segments_and_points():
     rng = np.random.default_rng(2)
     V = rng.normal(size=(50, 3))

@@ -406,6 +406,13 @@ def test_report_over_a_batch(tree, tmp_path):
         src, dst = read_shape(e["source"]), read_shape(e["output"])
         ratio = signed_volume(dst.vertices, dst.faces) / signed_volume(src.vertices, src.faces)
         assert e["metrics"]["volume_ratio"] == pytest.approx(ratio, rel=1e-12) and "volume_ratio" not in e
+        # every figure but the distance ones, which max_displacement bounds (the output keeps the
+        # source's faces): checked against the exact figure
+        from smoothcli.analysis.metrics import DISTANCE_KEYS, REPORT_KEYS, compare
+
+        assert list(e["metrics"]) == list(REPORT_KEYS) and not set(DISTANCE_KEYS) & set(e["metrics"])
+        exact = compare(src, dst, keys=["hausdorff"])["hausdorff"]
+        assert 0 < exact <= e["metrics"]["max_displacement"]
 
 
 def test_report_and_dest_both_on_stdout_is_refused(tree):

@@ -360,3 +360,26 @@ def test_full_stdout_is_one_line_and_exit_1(files):
         p = subprocess.run([*_exe(), "metrics", files["ref"], files["ref"], "--csv", "--samples", SAMPLES],
                            stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
     assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_jobs_gives_the_same_figures_and_failures_as_one_process(tmp_path):
+    """-j 2 measures the pairs in two forked workers: the same CSV, bit for bit, as -j 1, the same
+    one-line failures, and heat maps written by the workers."""
+    V, F = icosphere(2)
+    clean, out = tmp_path / "clean", tmp_path / "out"
+    clean.mkdir()
+    out.mkdir()
+    for i in range(5):
+        write(clean / f"m{i}.ply", V * (1 + i / 10), F)
+        write(out / f"m{i}.ply", noisy(V, F, 0.3, seed=i) * (1 + i / 10), F)
+    (out / "m3.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\nend_header\n0 0\n")  # broken
+    one = run(clean, out, "--csv", "-j", "1", "--samples", SAMPLES)
+    two = run(clean, out, "--csv", "-j", "2", "--samples", SAMPLES, "--heatmap", tmp_path / "heat")
+    assert one.exit_code == two.exit_code == 1
+    assert one.stdout == two.stdout and len(one.stdout.splitlines()) == 5  # header and 4 rows
+    assert one.stderr == two.stderr and "m3.ply" in two.stderr and len(two.stderr.splitlines()) == 1
+    assert sorted(os.listdir(tmp_path / "heat")) == [f"m{i}.ply" for i in (0, 1, 2, 4)]
+
+
+def test_jobs_option_is_validated():
+    assert run("a.ply", "b.ply", "-j", "0").exit_code == 2

@@ -40,16 +40,18 @@ def _head(task, params, opts) -> dict:
 
 
 def written_entry(task, shape, out, params, opts) -> dict:
-    """The entry of a written file: what ran, and the metrics of ``out`` against ``shape``.
+    """The entry of a written file: what ran, and the metrics of ``out`` against ``shape``
+    (:data:`~smoothcli.analysis.metric_keys.REPORT_KEYS`: all but the distance figures, which
+    ``max_displacement`` bounds).
 
     A failure to measure does not fail the file (it is written and fine): ``metrics`` is then None
     and ``metrics_error`` says why.
     """
     entry = _head(task, params, opts)
     try:
-        from smoothcli.analysis.metrics import compare
+        from smoothcli.analysis.metrics import REPORT_KEYS, compare
 
-        entry["metrics"] = json_safe(compare(shape, out))
+        entry["metrics"] = json_safe(compare(shape, out, keys=REPORT_KEYS))
     except Exception as e:
         entry["metrics"] = None
         entry["metrics_error"] = f"{type(e).__name__}: {one_line(e)}"

@@ -5,6 +5,7 @@ free of numpy, scipy and trimesh.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -364,12 +365,15 @@ def _results(rows, keys, as_json, as_csv, quiet, explicit, folders):
               help="No table, progress bar or notes: errors and gate breaks only (--json and --csv "
                    "are still printed).")
 @click.option("--debug", is_flag=True, help="Show tracebacks for unexpected errors.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Pairs measured at once by N worker processes (default: one per core; capped at the "
+                   "core count). 1 is strictly serial. The figures do not depend on N.")
 @executor_options
 def metrics(reference, candidates, as_json, as_csv, only, max_volume_change, max_hausdorff,
-            max_normal_error, samples, heatmap, heatmap_max, format, quiet, debug, executor, scheduler):
+            max_normal_error, samples, heatmap, heatmap_max, format, quiet, debug, jobs, executor, scheduler):
     try:
         _run(reference, candidates, as_json, as_csv, only, (max_volume_change, max_hausdorff, max_normal_error),
-             samples, heatmap, heatmap_max, format, quiet, debug, (executor, scheduler))
+             samples, heatmap, heatmap_max, format, quiet, debug, (executor, scheduler), jobs)
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         sys.exit(ExitCode.INTERRUPTED)
@@ -393,7 +397,7 @@ def _jobs(reference, candidates):
 
 
 def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heatmap, heatmap_max, format,
-         quiet, debug, where=("local", None)):
+         quiet, debug, where=("local", None), n_jobs=None):
     if as_json and as_csv:
         raise click.UsageError("--json and --csv are mutually exclusive: give one or the other")
     stdin_uses = [reference, *candidates].count("-")
@@ -443,6 +447,23 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
         progress = Progress(console=Console(stderr=True), transient=True)
         progress.start()
         task = progress.add_task("measuring", total=len(jobs))
+    workers = _workers(n_jobs, jobs) if remote is None else 1
+    if workers > 1:
+        if not folders:  # the one reference, read (and checked) here once: the workers inherit it
+            try:
+                refs[jobs[0][0]] = read(jobs[0][0])
+            except Exception as e:
+                if progress is not None:
+                    progress.stop()
+                err(failure(name(jobs[0][0]), e))
+                sys.exit(ExitCode.FAILED)
+        remote = iter(_pooled(jobs, heat_paths, refs, samples, needed, heatmap_max, debug, workers,
+                              None if progress is None else (lambda: progress.advance(task))))
+        progress, pooled = None, progress  # advanced as the workers finish; stopped below
+    else:
+        pooled = None
+        if remote is None and len(jobs) > 1:
+            _MeasureJob(jobs, heat_paths, refs, samples, needed, heatmap_max, debug).preload()
     try:
         for (ref_path, path, _), heat in zip(jobs, heat_paths, strict=True):
             label = name(path)
@@ -487,9 +508,10 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
             broken = broken or bool(breaks)
             rows.append((name(ref_path), label, m))
     finally:
-        if progress is not None:
-            progress.stop()
-        if remote is not None:
+        for bar in (progress, pooled):
+            if bar is not None:
+                bar.stop()
+        if remote is not None and hasattr(remote, "close"):
             remote.close()  # the cluster's client (and a local cluster) closed now, not when collected
     _results(rows, keys, as_json, as_csv, quiet, only is not None, folders)
     if failed:
@@ -548,6 +570,88 @@ def _measure_bytes(reference, candidate, fmt, samples, keys, heat, vmax, debug):
         return m, out.getvalue(), None
     except Exception as e:
         return None, None, _failure(candidate[0], e, debug)
+
+
+def _workers(n_jobs, jobs) -> int:
+    """How many worker processes measure the pairs: --jobs (default: the cores), at most one per pair
+    and per core; 1 (in this process) for a single pair or when a file comes from standard input."""
+    from smoothcli.cli.options import default_jobs
+
+    if len(jobs) < 2 or any("-" in (ref, cand) for ref, cand, _ in jobs):
+        return 1
+    return min(n_jobs or default_jobs(), len(jobs), default_jobs())
+
+
+class _MeasureJob:
+    """One pair of ``jobs`` per task (``task.index``), for the local worker pool: the Result's
+    ``report`` is the outcome ``(metrics, None, failure line or None)`` (the worker writes the heat map)."""
+
+    accepts_callback = False
+
+    def __init__(self, jobs, heat_paths, refs, samples, keys, vmax, debug):
+        self.jobs, self.heat_paths, self.refs = jobs, heat_paths, refs
+        self.samples, self.keys, self.vmax, self.debug = samples, keys, vmax, debug
+
+    def preload(self):
+        """Import (and compile) what every pair needs before the workers are forked."""
+        from smoothcli.analysis.distance import preload
+
+        try:  # the run's size: the first reference's faces times the pairs
+            faces = self._reference(self.jobs[0][0]).n_faces
+        except Exception:
+            faces = 0  # its pair reports the problem
+        preload(faces * len(self.jobs))
+
+    def _reference(self, path):
+        if path not in self.refs:
+            from smoothcli.io import read_shape
+
+            self.refs.clear()
+            self.refs[path] = read_shape(path)
+        return self.refs[path]
+
+    def run(self, task, guard=None, callback=None):
+        from smoothcli.analysis.metrics import compare
+        from smoothcli.cli.batch.tasks import OK, Result
+        from smoothcli.io import read_shape
+
+        ref_path, path, _ = self.jobs[task.index]
+        label = ref_path
+        try:
+            ref = self._reference(ref_path)
+            label = path
+            cand = read_shape(path)
+            m = compare(ref, cand, samples=self.samples, keys=self.keys)
+            heat = self.heat_paths[task.index]
+            if heat is not None:
+                with guard.writing() if guard is not None else contextlib.nullcontext():
+                    _write_heatmap(ref, cand, heat, self.vmax)
+            outcome = (m, None, None)
+        except Exception as e:
+            outcome = (None, None, _failure(_label(label), e, self.debug))
+        return Result(task.index, OK, report=outcome)
+
+
+def _pooled(jobs, heat_paths, refs, samples, keys, vmax, debug, workers, advance):
+    """``--jobs N``: every pair measured by N forked workers; their outcomes in order (see
+    :func:`_remote`). A worker that dies fails its pair only."""
+    from smoothcli.cli.batch.pool import ProcessPool
+    from smoothcli.cli.batch.signals import StopSignals
+    from smoothcli.cli.batch.tasks import STDIO, Task
+
+    outcomes = [None] * len(jobs)
+
+    def collect(res):
+        outcomes[res.index] = res.report if res.report is not None else (None, None, res.message)
+        if advance is not None:
+            advance()
+        return False
+
+    tasks = [Task(i, cand, heat_paths[i] or STDIO) for i, (_, cand, _) in enumerate(jobs)]
+    with StopSignals("smoothcli metrics") as signals:
+        ProcessPool(workers, signals).run(tasks, _MeasureJob(jobs, heat_paths, refs, samples, keys, vmax, debug),
+                                          collect)
+    return outcomes
 
 
 def _parse(name, data, fmt):
