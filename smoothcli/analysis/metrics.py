@@ -125,6 +125,14 @@ def _times(x, scale, power=1):
 # --- sizes ----------------------------------------------------------------------------------------
 
 
+def _closed_volume(V, T, c):
+    """:func:`_volume` from the corners ``T = V[triangles]`` already gathered (the same bits)."""
+    if not c.is_closed():
+        return None
+    P = T - V.mean(axis=0)
+    return abs(float(np.einsum("ij,ij->i", P[:, 0], cross(P[:, 1], P[:, 2])).sum() / 6.0))
+
+
 def _volume(V, c):
     if V.shape[1] != 3 or not c.has_faces or not c.is_closed():
         return None
@@ -461,11 +469,13 @@ def _roughness(V, c):
     n, d = V.shape
     deg = np.bincount(e.ravel(), minlength=n)
     keep = deg >= 2
-    h = float(np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1).mean())
+    A, B = V[e[:, 0]], V[e[:, 1]]
+    h = float(np.linalg.norm(B - A, axis=1).mean())
     if not keep.any() or h == 0:
         return None
-    total = np.stack([np.bincount(e[:, 0], weights=V[e[:, 1], j], minlength=n)
-                      + np.bincount(e[:, 1], weights=V[e[:, 0], j], minlength=n) for j in range(d)], axis=1)
+    # the sum of each vertex's neighbours, every coordinate in one bincount (bin i * d + j)
+    bins = (np.concatenate([e[:, 0], e[:, 1]])[:, None] * d + np.arange(d)).ravel()
+    total = np.bincount(bins, weights=np.concatenate([B, A]).ravel(), minlength=n * d).reshape(n, d)
     lap = total[keep] / deg[keep, None] - V[keep]
     return float(np.linalg.norm(lap, axis=1).mean() / h)
 
@@ -503,6 +513,8 @@ def _check_keys(keys):
     return keys
 
 
+_GATHER = 1 << 18  # faces up to which compare() holds every corner at once (beyond: the blocked forms)
+VOLUME_KEYS = ("volume_reference", "volume_candidate", "volume_ratio")
 NORMAL_KEYS = ("normal_error_deg", "normal_error_rms_deg", "flipped_faces")
 
 
@@ -579,15 +591,22 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
     s = unit_scale(Vr if len(Vr) else Vc)
     R, C = Vr / s, Vc / s
     out = {}
-    if W & {"volume_reference", "volume_candidate", "volume_ratio"}:
-        vr, vc = _volume(R, cr), _volume(C, cc)
+    # 3D triangles: the corners gathered once per shape, for the volume, and each face's area vector
+    # once, for its area and its normal (the same bits as signed_volume, triangle_areas and
+    # face_area_vectors give)
+    corners, fav = {}, {}
+    small = max(reference.n_faces, candidate.n_faces) <= _GATHER
+    if small and _triangles_3d(reference) and _triangles_3d(candidate) and W & {*VOLUME_KEYS, "area_ratio",
+                                                                                *NORMAL_KEYS}:
+        corners = {"r": R[reference.faces], "c": C[candidate.faces]}
+        fav = {k: cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]) + 0.0 for k, T in corners.items()}  # + 0: no -0.0
+    if W & set(VOLUME_KEYS):
+        if corners:
+            vr, vc = (_closed_volume(X, T, c) for X, T, c in ((R, corners["r"], cr), (C, corners["c"], cc)))
+        else:
+            vr, vc = _volume(R, cr), _volume(C, cc)
         out["volume_reference"], out["volume_candidate"] = _times(vr, s, 3), _times(vc, s, 3)
         out["volume_ratio"] = _ratio(vc, vr)
-    # 3D triangles: each face's area vector once, for its area and its normal (the same bits as
-    # triangle_areas and face_area_vectors give)
-    fav = {}
-    if _triangles_3d(reference) and _triangles_3d(candidate) and W & {"area_ratio", *NORMAL_KEYS}:
-        fav = {"r": face_area_vectors(R, reference.faces), "c": face_area_vectors(C, candidate.faces)}
     if "area_ratio" in W:
         if fav:
             out["area_ratio"] = _ratio(float((0.5 * np.linalg.norm(fav["c"], axis=1)).sum()),
