@@ -320,11 +320,20 @@ class DaskExecutor:
                              pure=False, retries=RETRIES)
 
     def _collect(self, future, task, job) -> Result:
-        """The Result of a finished future, its output written (atomically, here) when it has one."""
+        """The Result of a finished future, its output written (atomically, here) when it has one.
+        With a shared filesystem the workers write the outputs: a worker killed mid-write (SIGKILL,
+        the OOM killer) leaves its temporary file, removed here once the task is over (no attempt of
+        it is writing any more)."""
         try:
-            res, payload = future.result()
-        except Exception as e:  # the cluster gave up on it (workers died on it every time, cancelled)
-            return Result(task.index, FAILED, f"{display(task.source)}: Dask: {type(e).__name__}: {one_line(e)}")
+            try:
+                res, payload = future.result()
+            except Exception as e:  # the cluster gave up on it (workers died on it every time, cancelled)
+                return Result(task.index, FAILED, f"{display(task.source)}: Dask: {type(e).__name__}: {one_line(e)}")
+        finally:
+            if self.shared_fs and task.output != STDIO:
+                from smoothcli.io.atomic import remove_leftovers
+
+                remove_leftovers(absolute(task).output)
         if payload is not None:
             with recording(res, task, job.opts):
                 write_bytes(task, payload, self.signals)

@@ -359,3 +359,34 @@ def test_metrics_cluster_options_are_usage_errors_without_the_executor_or_the_ex
     monkeypatch.setitem(sys.modules, "distributed", None)
     r = run("metrics", tmp_path / "a.ply", tmp_path / "a.ply", "--executor", "dask")
     assert r.exit_code == 2 and "pip install 'smoothcli[dask]'" in r.output
+
+
+def test_a_shared_fs_task_over_removes_what_a_killed_attempt_left(tmp_path):
+    """With --shared-fs the workers write the outputs; an attempt killed mid-write (SIGKILL) leaves its
+    temporary file, which the client removes once the task is over, whether it then succeeded (on
+    another worker) or failed. Other files beside it are left alone. No cluster needed."""
+    from smoothcli.cli.batch.dask_executor import DaskExecutor
+    from smoothcli.cli.batch.signals import NO_SIGNALS
+    from smoothcli.cli.batch.tasks import OK, BatchOptions, Result, Task
+
+    class Future:
+        def __init__(self, value):
+            self.value = value
+
+        def result(self):
+            if isinstance(self.value, Exception):
+                raise self.value
+            return self.value
+
+    class Job:
+        opts = BatchOptions()
+
+    ex = DaskExecutor("tcp://127.0.0.1:1", 1, NO_SIGNALS, shared_fs=True)
+    for i, outcome in enumerate([(Result(0, OK), None), RuntimeError("KilledWorker: gave up")]):
+        out = tmp_path / f"out{i}.ply"
+        left, other = tmp_path / f".out{i}.ply.ab12cd34.tmp", tmp_path / f".other{i}.ply.ab12cd34.tmp"
+        left.write_text("half")
+        other.write_text("x")
+        res = ex._collect(Future(outcome), Task(0, str(tmp_path / "in.ply"), str(out)), Job())
+        assert res.status == ("ok" if i == 0 else "failed")
+        assert not left.exists() and other.exists()
