@@ -12,10 +12,13 @@ The search, within ``budget`` evaluations: the filter's defaults (so the result 
 them), a grid over the axes (a lattice with the box's faces up to two axes, where optima of smoothing
 filters often sit; a Latin hypercube beyond), bounded Nelder-Mead (Brent for one axis) from the best
 distinct grid points and two seeded random ones, then the widening of the search where it is needed,
-then a polish of the best point. When the runs of a filter chain (``steps``: iteration N + 1 continues
-N) one evaluation is one run that measures every N (and stops once well past its minimum), so N is
-optimised exactly for each point; otherwise N is one more (integer, log-scale) axis and an evaluation
-is one run for one N.
+then a polish of the best point; with several filters a quarter of the budget is kept for the one that
+leads once all were searched (its widening and polish). When the runs of a filter chain (``steps``:
+iteration N + 1 continues N) one evaluation is one run that measures every N (and stops once well past
+its minimum), so N is optimised exactly for each point; a filter whose result for N is no step towards
+N + 1 but whose degrees share one recurrence (``sweep``: the windowed sinc) measures every N up to 20
+and then every 10% of N in one run, so N is optimised (on that ladder) the same way; otherwise N is
+one more (integer, log-scale) axis and an evaluation is one run for one N.
 
 **The cheapest of the nearly best.** The error surface of a low-pass filter is a flat valley (N
 lambda^2 about constant for Laplacian and Taubin): settings many times cheaper than the least-error
@@ -30,7 +33,11 @@ setting there is an optimum of the filter, not of the search; or an edge of the 
 widened up to the axis' ``low_limit`` / ``high_limit`` (N up to 8 times the family's
 ``max_iterations``, unless ``max_iterations`` is given). When the chosen setting lies on an
 edge, that end is widened (by a factor 4 on a log scale, half the span on a linear one, N doubled)
-and the search goes on there, within the budget. ``at_edge`` is true when the chosen setting still
+and the search goes on there, within the budget. A chained N is at its edge while its last doubling
+still gained more than the tolerance: the least error of the setting is at the largest N searched and
+the cheapest N within the tolerance is more than half of it (so a flat valley whose floor lies inside
+the search ends there, and an error still falling at the bound does not hide behind an N just below
+it). ``at_edge`` is true when the chosen setting still
 lies on an edge at the end (the limit reached, the budget spent, or N at a ``max_iterations`` given by
 the caller): a wider search might do better. The ranges searched and what was widened are reported.
 
@@ -77,12 +84,11 @@ from smoothcli.analysis.tune_search import (
     Problem,
     Selection,
     ShareSpent,
-    best_point,
     grid,
     make_problems,
     record_key,
-    refine,
     search,
+    widen_and_polish,
 )
 from smoothcli.errors import ParameterError
 
@@ -335,7 +341,7 @@ def tune(V_clean, V_noisy, cells, filter=AUTO, metric="rms", budget=200, weights
         if lead is not None and lead.dims:
             lead.share = lead.used + (bud.total - bud.used)
             try:
-                refine(lead, best_point(lead), np.full(lead.dims, 0.05))
+                widen_and_polish(lead, selection_of)
             except (ShareSpent, BudgetSpent):
                 pass
     return _result(problems, selection_of(problems), crit, data, int(budget), bud.used, float(tolerance),
@@ -395,7 +401,7 @@ def _result(problems, sel, crit, data, budget, evaluations, tolerance, max_volum
     if default is not None and error > d_error and (max_volume_change is None or abs(d_change) <= max_volume_change):
         pick, error, change = default, d_error, d_change
         notes.append("the defaults measured better than the setting the search chose; they are kept")
-    pick_pr, pick_p, pick_n, _ = pick
+    pick_pr, pick_p, pick_n, pick_run = pick
     params = pick_pr.params(pick_p, pick_n)
     cost = pick_pr.spec.run_cost(params)
     least_params = least[0].params(least[1], least[2])
@@ -406,7 +412,9 @@ def _result(problems, sel, crit, data, budget, evaluations, tolerance, max_volum
         notes.append(f"chose the cheapest setting within {tolerance:g}% of the least error found: "
                      f"{_brief(params)} ({cost:g} passes) rather than {_brief(least_params)} "
                      f"({least_cost:g} passes, {100 * (error / least_error - 1):.2g}% less error)")
-    edges = pick_pr.edges(pick_p, pick_n) if all(a.name in pick_p for a in pick_pr.axes) else []
+    least_n = sel.least_n(pick_run) if pick_pr.chained and pick_run is not None else None
+    edges = pick_pr.edges(pick_p, pick_n, least_n) if all(a.name in pick_p for a in pick_pr.axes) else []
+    n_edge = any(e["axis"] == "N" for e in edges)
     for e in edges:
         e.pop("axis")
     widened = pick_pr.widened_record()
@@ -416,6 +424,10 @@ def _result(problems, sel, crit, data, budget, evaluations, tolerance, max_volum
         if e["true_bound"]:
             notes.append(f"{e['parameter']} = {e['value']:g} is a bound of the filter itself (its valid "
                          "range or stability), not of the search")
+        elif n_edge and e["parameter"] == record_key(pick_pr.n_name):
+            notes.append(f"{e['parameter']} = {e['value']:g}: the error still fell by more than {tolerance:g}% "
+                         f"over the last doubling of N, to {pick_pr.n_max:g}, the end of the search, not widened "
+                         "further (its limit, a given maximum, or the budget): a wider search may do better")
         else:
             notes.append(f"{e['parameter']} = {e['value']:g} is at the {e['side']} end of the search, not "
                          "widened further (its limit, a given maximum, or the budget): a wider search may do better")

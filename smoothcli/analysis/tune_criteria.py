@@ -49,8 +49,9 @@ def dense_schedule(n_max):
     return mask
 
 
-def sparse_schedule(n_max):
-    """Every N up to :data:`DENSE_UNTIL`, then every ``SPARSE_STEP`` (3%) of N, and ``n_max``.
+def sparse_schedule(n_max, step=SPARSE_STEP):
+    """Every N up to :data:`DENSE_UNTIL`, then every ``step`` (default :data:`SPARSE_STEP`: 3%) of N,
+    and ``n_max``.
 
     Examples
     --------
@@ -63,7 +64,7 @@ def sparse_schedule(n_max):
     n = 1
     while n <= n_max:
         mask[n] = True
-        n = n + 1 if n < DENSE_UNTIL else max(n + 1, int(round(n * SPARSE_STEP)))
+        n = n + 1 if n < DENSE_UNTIL else max(n + 1, int(round(n * step)))
     mask[n_max] = True
     return mask
 

@@ -17,9 +17,11 @@ from smoothcli.errors import ParameterError
 
 WIDEN_ITERATIONS = 8  # N may be widened to this many times the family's max_iterations
 WIDEN_ROUNDS = 4
+SWEEP_STEP = 1.1  # a filter without chained iterations (windowed sinc) measures N 10% apart ...
 EARLY_STOP = 1.5  # a chained run stops past this many times its best N (and 10 more) ...
 EDGE = 1e-3  # a value within this fraction of its axis' span from an end lies on that end
 GRID_SHARE = 0.4  # of each filter's evaluations, for the grid
+LEAD_SHARE = 0.25  # of a search over several filters, kept for the one that leads after all were searched
 RESERVE = 0.15  # ... and kept back from the first refinement for widening and polishing
 
 
@@ -303,16 +305,12 @@ class Problem:
         data, crit, n_max = self.data, self.data.criterion, self.n_max
         kwargs = self.run_args(p)
         kwargs.pop(self.n_name, None)
-        steps = self.spec.steps(data.stack, data.cells, **kwargs)
-        mask = crit.schedule(n_max)
         errors, changes = np.full(n_max + 1, np.nan), np.full(n_max + 1, np.nan)
         extras = [None] * (n_max + 1)
         bounded = data.max_change is not None
         state = crit.start()
         best, best_n, X_best, stopped = math.inf, 0, None, False
-        for n, X in zip(range(1, n_max + 1), steps, strict=False):  # steps never ends
-            if not mask[n]:
-                continue
+        for n, X in self.iterates(kwargs):
             if not np.isfinite(X).all():
                 stopped = True
                 break
@@ -334,6 +332,24 @@ class Problem:
             changes[best_n] = data.change(X_best)
         return self._finish(errors, changes, extras, n_max, stopped)
 
+    def iterates(self, kwargs):
+        """``(N, result)`` for each N measured up to ``n_max``, in increasing order, from one run: the
+        criterion's schedule of a chain (``steps``: N + 1 continues N), or every N up to
+        :data:`~smoothcli.analysis.tune_criteria.DENSE_UNTIL` then every :data:`SWEEP_STEP` of N for a
+        filter whose result for N is not a step towards N + 1 (``sweep``: each N costs its own sums)."""
+        from smoothcli.analysis.tune_criteria import sparse_schedule
+
+        data = self.data
+        if self.spec.steps is not None:
+            mask = data.criterion.schedule(self.n_max)
+            steps = self.spec.steps(data.stack, data.cells, **kwargs)
+            for n, X in zip(range(1, self.n_max + 1), steps, strict=False):  # steps never ends
+                if mask[n]:
+                    yield n, X
+            return
+        wanted = np.flatnonzero(sparse_schedule(self.n_max, SWEEP_STEP)).tolist()
+        yield from self.spec.sweep(data.stack, data.cells, wanted, **kwargs)
+
     def _finish(self, errors, changes, extras, n_max, stopped):
         ok = np.isfinite(errors) & self.data.feasible(changes)
         if not ok.any():
@@ -344,9 +360,13 @@ class Problem:
 
     # --- where a setting lies in the box --------------------------------------------------------------
 
-    def edges(self, p, n):
+    def edges(self, p, n, least_n=None):
         """The ends of the box that the setting (p, N = n) lies on: dicts with ``parameter``, ``side``,
-        ``value``, ``true_bound``, and (internal) ``axis`` (an index, or 'N')."""
+        ``value``, ``true_bound``, and (internal) ``axis`` (an index, or 'N').
+
+        A chained N (``least_n``: the N of least figure at p, default n) is at its high end when the
+        least figure is at the largest N searched and n, the cheapest within the tolerance, is more
+        than half of it: the last doubling of N (a widening step) still gained more than the tolerance."""
         out = []
         so_far = {}
         for i, a in enumerate(self.axes):
@@ -368,7 +388,8 @@ class Problem:
                             "true_bound": capped or not can_high, "axis": i})
         if self.chained and n is not None:
             label = record_key(self.n_name)
-            if n >= self.n_max:
+            least = n if least_n is None else least_n
+            if least >= self.n_max and 2 * n > self.n_max:
                 out.append({"parameter": label, "side": "high", "value": int(n), "true_bound": False, "axis": "N"})
         return out
 
@@ -480,6 +501,11 @@ class Selection:
             if math.isfinite(v):
                 best = min(best, float(v))
         return best
+
+    def least_n(self, run):
+        """The N of a run's least figure (None when it has none)."""
+        f = self.figures(run)
+        return int(np.nanargmin(f)) if np.isfinite(f).any() else None
 
     def least(self):
         """(figure, problem, key, N) of the least figure found."""
@@ -605,25 +631,32 @@ def _explore(problem, rng):
             break
 
 
-def _widen_and_polish(problem, selection_of, rng):
-    """Widen the ends the chosen setting lies on, search there, then polish the best point."""
+def widen_and_polish(problem, selection_of):
+    """Widen the ends the chosen setting lies on, search there, then polish the best point. A chained
+    N widened costs one run (N is exact for each setting): the axes are searched again once N is no
+    longer at its edge, rather than after each doubling."""
+    n_moved = False
     for _ in range(WIDEN_ROUNDS):
-        _, pr, k, n = selection_of([problem]).pick()
+        sel = selection_of([problem])
+        _, pr, k, n = sel.pick()
         if pr is None:
             break
-        p = problem.params_of[k]
-        moved = [e for e in problem.edges(p, problem.n_of(p, problem.cache[k], n)) if not e["true_bound"]
+        p, r = problem.params_of[k], problem.cache[k]
+        moved = [e for e in problem.edges(p, problem.n_of(p, r, n), sel.least_n(r)) if not e["true_bound"]
                  and problem.widen(e)]
         if not moved:
             break
         problem.run({a.name: p[a.name] for a in problem.axes})  # the chained run again, to the new N
-        u = np.array(problem.from_params(p))
-        if problem.dims:
-            for e in moved:  # the point just beyond the old end, then a local search around both
-                if e["axis"] != "N":
-                    u[e["axis"]] = 0.0 if e["side"] == "low" else 1.0
+        axes = [e for e in moved if e["axis"] != "N"]
+        n_moved = n_moved or len(axes) < len(moved)
+        if problem.dims and axes:
+            u = np.array(problem.from_params(p))
+            for e in axes:  # the point just beyond the old end, then a local search around both
+                u[e["axis"]] = 0.0 if e["side"] == "low" else 1.0
             problem.value(tuple(u))
             refine(problem, tuple(u), np.full(problem.dims, 0.25))
+    if problem.dims and n_moved and problem.left > 0:  # the other axes' optimum moves with N
+        refine(problem, best_point(problem), np.full(problem.dims, 0.25))
     if problem.dims and problem.left > 0:
         refine(problem, best_point(problem), np.full(problem.dims, 0.05))
 
@@ -638,7 +671,7 @@ def search(problem, seed, selection_of):
         except ShareSpent:
             pass
         problem.share = share
-        _widen_and_polish(problem, selection_of, rng)
+        widen_and_polish(problem, selection_of)
     except ShareSpent:
         pass
     finally:
@@ -673,9 +706,10 @@ def make_problems(spec_list, fixed_of, data, budget, n_max_given):
             out.append(pr)
     weights = [pr.dims + 1 for pr in out]
     total = sum(weights)
-    left = budget.total
+    shared = budget.total if len(out) == 1 else max(len(out), int(round(budget.total * (1 - LEAD_SHARE))))
+    left = min(shared, budget.total)
     for i, (pr, w) in enumerate(zip(out, weights, strict=True)):
-        pr.share = left if i == len(out) - 1 else max(1, int(round(budget.total * w / total)))
+        pr.share = left if i == len(out) - 1 else max(1, int(round(shared * w / total)))
         left = max(0, left - pr.share)
     return out
 

@@ -269,8 +269,15 @@ def _run(W, X, coeffs, callback, every, path, product=None):
 
 def _scipy_product(W):
     """What computes ``W @ x`` without the compiled kernels: numpy alone for a small neighbour-list
-    operator, else scipy's CSR product."""
-    return _NumpyUniform(W) if _NumpyUniform.suits(W) else as_csr(W)
+    operator, else scipy's CSR product. Kept on a neighbour-list operator: filters that call
+    :func:`combine` once a pass (HC, windowed sinc) would otherwise rebuild its table every pass."""
+    cached = getattr(W, "_product", None)
+    if cached is not None:
+        return cached
+    product = _NumpyUniform(W) if _NumpyUniform.suits(W) else as_csr(W)
+    if is_uniform(W) and hasattr(W, "_product"):
+        W._product = product
+    return product
 
 
 class _NumpyUniform:

@@ -228,12 +228,17 @@ class FilterSpec(NamedTuple):
         ``steps(V, cells, **params)`` yields the result after each iteration 1, 2, ... (iteration
         N + 1 continues from N), so ``tune`` measures every N in one run; None when the result for
         N is not a prefix of the one for N + 1 (windowed sinc).
+    sweep : callable, optional
+        ``sweep(V, cells, degrees, **params)`` yields ``(N, result)`` for each N of ``degrees`` in
+        increasing order from one run, for a family without ``steps`` (windowed sinc: the sums of every
+        degree share one Chebyshev recurrence), so that ``tune`` still optimises N exactly for each
+        setting of the other parameters (on a ladder of N; see ``tune``).
     search : tuple of SearchAxis, or callable
         What ``tune`` searches besides N (``search(fixed)`` when it depends on fixed options, as
         cotangent's time step with ``implicit``); ``max_iterations`` its largest N (an int, or
         ``max_iterations(fixed)``).
     chained : callable, optional
-        ``chained(fixed)``: whether ``steps`` applies with these fixed options (default: always).
+        ``chained(fixed)``: whether ``steps`` (or ``sweep``) applies with these fixed options (default: always).
     operator : callable, optional
         ``operator(V, cells, **fixed)``: the operator ``steps`` and ``run`` can reuse (``operator=``),
         built once by ``tune``.
@@ -282,6 +287,7 @@ class FilterSpec(NamedTuple):
     degree: Callable | None = None
     iteration_gain: Callable | None = None
     steps: Callable | None = None
+    sweep: Callable | None = None
     search: object = ()
     max_iterations: object = 300
     chained: Callable | None = None
@@ -309,8 +315,9 @@ class FilterSpec(NamedTuple):
         return int(self.max_iterations(fixed)) if callable(self.max_iterations) else int(self.max_iterations)
 
     def chains(self, fixed) -> bool:
-        """Whether ``steps`` gives every N of one run with these fixed options."""
-        return self.steps is not None and (self.chained is None or bool(self.chained(fixed)))
+        """Whether one run gives every N ``tune`` measures (``steps`` or ``sweep``) with these fixed options."""
+        return (self.steps is not None or self.sweep is not None) and (self.chained is None
+                                                                       or bool(self.chained(fixed)))
 
     def is_smoother(self, fixed) -> bool:
         """Whether the filter is a linear smoother with these fixed options (see ``smoother``)."""

@@ -52,6 +52,9 @@ _WINDOW_SERIES = {
     "hamming": (0.54, 0.46),
 }
 
+#: Bytes of results :func:`sweep` accumulates at once by default (fewer recurrences for more memory).
+SWEEP_MEMORY = 2**25
+
 #: The gain at the pass band the cut-off offset sigma is solved for (VTK stops its search at 0.999).
 PASS_BAND_GAIN = 0.99
 
@@ -240,6 +243,77 @@ def chebyshev_passes(W, V, c, callback=None):
     return acc
 
 
+def sweep(V, cells, degrees, pass_band=0.1, window="nuttall", weights="uniform", boundary="curve", pinned=None,
+          preserve_volume=False, sigma=None, operator=None, group=None):
+    """Yield ``(N, sinc(V, cells, iterations=N, ...))`` for each N of ``degrees``, in increasing order, from
+    shared Chebyshev recurrences (what ``tune`` measures in one evaluation).
+
+    The result for N is not a step towards N + 1 (the coefficients depend on N), but every degree sums
+    the same terms ``T_i V``: one recurrence up to the largest N of a ``group`` of degrees accumulates
+    each of them (a matrix product per stretch of terms), so ``group`` results are held at a time and
+    the terms are recomputed once per group. Results equal :func:`sinc`'s to rounding.
+
+    Parameters
+    ----------
+    degrees : iterable of int
+        The N wanted (>= 1).
+    group : int, optional
+        Degrees accumulated by one recurrence (memory: ``group`` results); default: as many as fit in
+        :data:`SWEEP_MEMORY` bytes (at least 4).
+    Others as in :func:`sinc`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from smoothcli.samples import icosphere
+    >>> V, F = icosphere(2)
+    >>> N = V + np.random.default_rng(0).normal(0, 0.02, V.shape)
+    >>> [(n, bool(np.allclose(X, sinc(N, F, iterations=n), atol=1e-12))) for n, X in sweep(N, F, [3, 12])]
+    [(3, True), (12, True)]
+    """
+    import numpy as np
+
+    from smoothcli.filters.common import check_iterations, combine, pass_backend, prepared, restore_measure, stay_rows
+
+    wanted = list(degrees)
+    for n in wanted:
+        check_iterations(n)
+    wanted = sorted({int(n) for n in wanted})
+    pass_band, window = PASS_BAND.check(pass_band), WINDOW.check(window)
+    if not wanted:
+        return
+    V, c, W = prepared(V, cells, weights, boundary, pinned, sigma, wanted[-1], operator)
+    stay = np.flatnonzero(stay_rows(W))
+    use = pass_backend(len(V), wanted[-1], V.shape[1])
+    size = max(1, int(group)) if group is not None else max(4, SWEEP_MEMORY // max(1, V.nbytes))
+    for start in range(0, len(wanted), size):
+        part = wanted[start:start + size]
+        C = np.zeros((len(part), part[-1] + 1))
+        for j, n in enumerate(part):
+            C[j, :n + 1] = coefficients(n, pass_band, window)[0]
+        acc = C[:, :1] @ V.reshape(1, -1)  # c_0 T_0 for every degree of the group
+        block, first = [], 1  # terms T_first .. not yet accumulated
+        prev, cur, spare = V, None, np.empty_like(V)
+        done = 0
+        for i in range(1, part[-1] + 1):
+            if i == 1:
+                cur = combine(W, V, 0.5, ((0.5, V),), backend=use)
+            else:
+                nxt = combine(W, cur, 1.0, ((1.0, cur), (-1.0, prev)), out=spare if prev is V else prev,
+                              backend=use)
+                prev, cur = cur, nxt
+            block.append(cur.reshape(-1).copy())
+            if i == part[done] or len(block) == 16:
+                acc[done:] += C[done:, first:i + 1] @ np.stack(block)
+                block, first = [], i + 1
+            if i == part[done]:
+                X = acc[done].reshape(V.shape).copy()
+                if len(stay):
+                    X[stay] = V[stay]  # exactly: the coefficients sum to 1 only to rounding
+                yield part[done], (restore_measure(V, X, c, W) if preserve_volume else X)
+                done += 1
+
+
 def _operator(V, cells, **fixed):
     from smoothcli.filters import common
 
@@ -266,6 +340,7 @@ SPEC = r.FilterSpec(
     parameters=(r.iterations(default=20, help="Degree N of the polynomial: N passes (integer >= 1)."),
                 PASS_BAND, WINDOW) + r.common(),
     run=sinc,
+    sweep=sweep,
     linear=True,
     response=response,
     degree=lambda p: int(p["iterations"]),

@@ -40,7 +40,7 @@ class UniformOperator:
            [0. , 0. , 1. ]])
     """
 
-    __slots__ = ("indptr", "indices", "_csr")
+    __slots__ = ("indptr", "indices", "_csr", "_product")
     format = "uniform"
 
     def __init__(self, indptr, indices, check=True):
@@ -56,6 +56,7 @@ class UniformOperator:
             dtype = np.int32 if max(n, len(indices)) < 2**31 else np.int64
             indptr, indices = kernel_array(indptr, dtype), kernel_array(indices, dtype)
         self.indptr, self.indices, self._csr = indptr, indices, None
+        self._product = None  # the back end's numpy product, built on first use (a pass per call)
 
     @classmethod
     def from_csr(cls, W, rtol=1e-12):

@@ -306,6 +306,47 @@ def lap_spec(lambda_default=0.5, **changes):
     return lap._replace(name="fakelap", parameters=params, **changes)
 
 
+def test_a_chained_n_is_at_its_edge_only_while_its_last_doubling_gains_more_than_the_tolerance(sphere_pair):
+    C, N, F = sphere_pair
+    data = Data(N, as_cells(F, len(N)), RMS(C), None)
+    pr = Problem(filters.get("laplacian"), {}, data, Budget(1, None), 200, 1600)
+    p = {"lambda_": 0.5}
+    at = lambda n, least: [e["value"] for e in pr.edges(p, n, least) if e["parameter"] == "iterations"]  # noqa: E731
+    assert at(150, 200) == [150]  # the least at the bound, and the cheapest within the tolerance past 100
+    assert at(100, 200) == []     # the last doubling (100 -> 200) gained less than the tolerance
+    assert at(150, 180) == []     # a minimum inside the search
+    assert at(200, None) == [200]
+
+
+def test_sinc_measures_every_n_in_one_run_and_its_flat_valley_ends_inside_the_search(torus_pair):
+    # the windowed sinc's error falls with N to a floor (the ideal low-pass); the search widens N from
+    # 200 while its last doubling still gains, then picks the cheapest N within 1% of the least
+    C, N, F = torus_pair
+    spec = filters.get("sinc")
+    r = tune(C, N, F, filter="sinc", budget=16)
+    n, kpb = r.params["iterations"], r.params["pass_band"]
+    assert r.widened["iterations"][0] == 200 and r.ranges["iterations"] == [1, r.widened["iterations"][1]]
+    assert 200 < n <= r.ranges["iterations"][1] / 2 and r.least_error_params["iterations"] > n
+    assert r.at_edge is False and r.edges == []
+    assert r.error == rms(spec.run(N, F, iterations=n, pass_band=kpb), C) <= 1.01 * r.least_error
+    # flat indeed: the largest N searched, at the same pass band, is within the tolerance of the chosen
+    top = rms(spec.run(N, F, iterations=r.ranges["iterations"][1], pass_band=kpb), C)
+    assert top >= r.error / 1.01
+    assert any("cheapest setting within 1%" in t for t in r.notes)
+
+
+def test_sinc_still_gaining_at_a_given_maximum_is_at_the_edge(torus_pair):
+    C, N, F = torus_pair
+    spec = filters.get("sinc")
+    r = tune(C, N, F, filter="sinc", budget=16, max_iterations=20)
+    kpb = r.params["pass_band"]
+    assert r.params["iterations"] == 20 and r.at_edge is True and r.widened == {}
+    assert r.edges == [{"parameter": "iterations", "side": "high", "value": 20, "true_bound": False}]
+    assert any("still fell by more than 1% over the last doubling of N" in t for t in r.notes)
+    # a real edge: twice the N at the same pass band is more than the tolerance better
+    assert rms(spec.run(N, F, iterations=40, pass_band=kpb), C) < r.error / 1.01
+
+
 def test_n_is_widened_when_the_setting_needs_more(fake_registry, big_sphere_pair):
     C, N, F = big_sphere_pair
     fake_registry(lap_spec(0.1, max_iterations=4, search=(SearchAxis("lambda_", 0.05, 0.2, log=True),)))

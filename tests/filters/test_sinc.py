@@ -199,7 +199,7 @@ def test_agrees_with_vtk(window):
 
 
 def test_n_is_not_a_prefix():
-    assert SPEC.steps is None  # tune runs one N per evaluation
+    assert SPEC.steps is None and SPEC.sweep is not None  # tune measures a ladder of N by sweep
     V, F = icosphere(2)
     N = noisy(V, F, seed=8)
     assert np.abs(sinc(N, F, iterations=20) - sinc(sinc(N, F, iterations=10), F, iterations=10)).max() > 1e-6
@@ -216,3 +216,17 @@ def test_bad_parameters_name_the_range(kwargs, message):
     V, F = icosphere(1)
     with pytest.raises(ParameterError, match=message):
         sinc(V, F, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"pass_band": 0.02, "window": "hamming", "pinned": [0, 5]},
+                                    {"preserve_volume": True, "boundary": "fixed"}])
+def test_sweep_gives_each_degree_of_sinc_from_shared_recurrences(kwargs):
+    V, F = icosphere(2)
+    N = noisy(V, F, seed=3)
+    degrees = [1, 2, 7, 20, 33, 60]
+    got = list(SPEC.sweep(N, F, [60, 7, 1, 20, 2, 33, 7], group=4, **kwargs))  # 2 groups, unsorted, repeated
+    assert [n for n, _ in got] == degrees
+    for n, X in got:
+        np.testing.assert_allclose(X, sinc(N, F, iterations=n, **kwargs), rtol=0, atol=1e-13)
+    with pytest.raises(ParameterError, match="iterations must be an integer >= 1, got 0"):
+        list(SPEC.sweep(N, F, [3, 0]))

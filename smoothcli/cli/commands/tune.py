@@ -126,7 +126,10 @@ def _hints(res, max_iterations_given):
             continue
         if n is not None and e["parameter"] == n[0]:
             more = "a larger --max-iterations" if max_iterations_given else "a larger --budget"
-            out.append(f"hint: N = {e['value']} is the largest searched; {more} may do better")
+            top = res["ranges"].get(n[0], [None, e["value"]])[1]
+            where = "is the largest searched" if e["value"] == top else \
+                f"of {top} searched, where the error still fell by more than --tolerance over the last doubling"
+            out.append(f"hint: N = {e['value']} {where}; {more} may do better")
         else:
             out.append(f"hint: {e['parameter']} = {e['value']:g} is the widest searched; a larger --budget "
                        "may do better")
@@ -180,8 +183,8 @@ def _engine_kwargs(p):
 @click.option("--max-volume-change", type=float, default=None, metavar="PCT",
               help="Keep |volume change| within PCT percent.")
 @click.option("--max-iterations", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Largest N searched, not widened [default: 300, 50 for --implicit, widened up to 8 times "
-                   "when the best setting needs it].")
+              help="Largest N searched, not widened [default: the filter's, 300 for most, 200 for sinc, 50 "
+                   "for --implicit, widened up to 8 times when the chosen setting needs it].")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the random restarts and of the probes (without CLEAN).")
 @click.option("--emit-command", is_flag=True,
@@ -211,9 +214,11 @@ def tune(paths, filter_, metric, budget, tolerance, weights, boundary, pinned, i
 
     Among the settings within --tolerance of the least error (the error surface is a flat valley) the
     cheapest is chosen. The search widens its ranges (N, a small lambda, ...) when the chosen setting
-    lies on one of their ends; the bounds of the filter itself (lambda <= 1, Taubin's largest stable
-    lambda, the bilaplacian pass band 0) are not widened. --json says whether the setting is still at
-    an edge of the search (at_edge) and gives the ranges searched.
+    lies on one of their ends; N is at its end while the last doubling of N still gained more than
+    --tolerance (the least error at the largest N searched, and the cheapest N within --tolerance
+    above half of it). The bounds of the filter itself (lambda <= 1, Taubin's largest stable lambda,
+    the bilaplacian pass band 0) are not widened. --json says whether the setting is still at an edge
+    of the search (at_edge) and gives the ranges searched.
 
     Prints the best parameters, the error, the volume change and the runner-ups, and the command line
     that reproduces the result exactly (--emit-command), e.g. for a Makefile. Same --seed, same result.
