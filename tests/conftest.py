@@ -108,3 +108,34 @@ def polygon(n, r=1.0, closed=True):
     V = r * np.column_stack([np.cos(t), np.sin(t)])
     line = np.arange(n + 1) % n if closed else np.arange(n)
     return V, [line]
+
+
+def help_sections(command, name):
+    """``{heading: [the option names of each row]}`` of a click command's ``--help``, in order (the
+    usage line aside), and the names of every option the command takes (``--help`` included)."""
+    import re
+
+    import click
+    from click.testing import CliRunner
+
+    text = CliRunner().invoke(command, ["--help"], prog_name=name).output
+    sections, current = {}, None
+    for line in text.splitlines():
+        if re.fullmatch(r"[A-Z][\w ,-]*:", line) and not line.startswith("Usage"):
+            current = sections.setdefault(line[:-1], [])
+        elif current is not None and line.startswith("  -"):
+            current.append(re.findall(r"(?<![\w-])--?[\w-]+", line.strip().split("  ")[0]))
+    ctx = click.Context(command, info_name=name)
+    options = [p.opts + p.secondary_opts for p in command.get_params(ctx) if isinstance(p, click.Option)]
+    return sections, options
+
+
+def assert_each_option_in_one_section(command, name, headings):
+    """The ``--help`` of ``command`` has exactly these section headings, and every option of it is
+    listed in exactly one of them (by all its names)."""
+    sections, options = help_sections(command, name)
+    assert list(sections) == list(headings)
+    rows = [sorted(r) for rs in sections.values() for r in rs]
+    for names in options:
+        assert rows.count(sorted(names)) == 1, names
+    assert len(rows) == len(options)

@@ -14,9 +14,9 @@ Decorators
 ``filter_option(parameter)``
     The click option of one :class:`smoothcli.filters.registry.Parameter` (the smoothing commands'
     options are generated from their filter's spec).
-``GroupedCommand``
+``GroupedCommand``, ``option_in(group)``
     A click command whose ``--help`` lists its options in sections (filter parameters, boundary and
-    pinning, input and output, batch).
+    pinning, input and output, batch), and ``click.option`` for one of its sections.
 
 Nothing here imports numpy: ``smoothcli <command> --help`` stays quick. Bad values are click usage
 errors (exit 2) whose message says the valid range.
@@ -57,18 +57,20 @@ class GroupedOption(click.Option):
 
 
 class GroupedCommand(click.Command):
-    """A command whose ``--help`` lists options by section, in the order the sections first appear;
-    options without a group are listed under ``own_group`` (the command's own parameters)."""
+    """A command whose ``--help`` lists options by section: those named in ``order`` first, in that
+    order, then the others in the order they first appear; options without a group are listed under
+    ``own_group`` (the command's own parameters)."""
 
     own_group = "Other options"
 
-    def __init__(self, *args, own_group=None, **kwargs):
+    def __init__(self, *args, own_group=None, order=(), **kwargs):
         super().__init__(*args, **kwargs)
         if own_group:
             self.own_group = own_group
+        self.order = tuple(order)
 
     def format_options(self, ctx, formatter):
-        sections: dict = {}
+        sections: dict = {name: [] for name in self.order}
         for param in self.get_params(ctx):
             if not isinstance(param, click.Option):  # SOURCE and DEST are in the usage line
                 continue
@@ -76,6 +78,8 @@ class GroupedCommand(click.Command):
             if record is not None:
                 sections.setdefault(getattr(param, "group", None) or self.own_group, []).append(record)
         for name, rows in sections.items():
+            if not rows:
+                continue
             with formatter.section(name):
                 formatter.write_dl(rows)
 
@@ -134,12 +138,24 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def _io(*names, **kw):
-    return click.option(*names, cls=GroupedOption, group=IO_GROUP, **kw)
+def option_in(group):
+    """``click.option`` for the ``--help`` section ``group`` of a :class:`GroupedCommand`.
+
+    Examples
+    --------
+    >>> gate = option_in("Gates")
+    >>> cmd = click.command(cls=GroupedCommand)(gate("--max-gain", type=float)(lambda max_gain: None))
+    >>> cmd.params[0].group
+    'Gates'
+    """
+
+    def option(*names, **kw):
+        return click.option(*names, cls=GroupedOption, group=group, **kw)
+
+    return option
 
 
-def _batch(*names, **kw):
-    return click.option(*names, cls=GroupedOption, group=BATCH_GROUP, **kw)
+_io, _batch = option_in(IO_GROUP), option_in(BATCH_GROUP)
 
 
 # --executor and --scheduler: where the files of a command are processed (the batch commands, and
@@ -229,11 +245,14 @@ def parse_pins(ctx, param, value):
     return tuple(sorted(out)) if out else None
 
 
-def weights_option(help: str = "Neighbour weights of the Laplacian."):
+def weights_option(help: str = "Neighbour weights of the Laplacian.", group=None):
     """``--weights``: one of WEIGHTS, default uniform (the help says what the weights are for)."""
-    return click.option("--weights", type=click.Choice(WEIGHTS), default="uniform", show_default=True, help=help)
+    return option_in(group)("--weights", type=click.Choice(WEIGHTS), default="uniform", show_default=True,
+                            help=help)
 
 
-def boundary_option(help: str = "Boundary vertices: smoothed along the boundary curve, fixed, or free."):
+def boundary_option(help: str = "Boundary vertices: smoothed along the boundary curve, fixed, or free.",
+                    group=None):
     """``--boundary``: one of BOUNDARIES, default curve."""
-    return click.option("--boundary", type=click.Choice(BOUNDARIES), default="curve", show_default=True, help=help)
+    return option_in(group)("--boundary", type=click.Choice(BOUNDARIES), default="curve", show_default=True,
+                            help=help)

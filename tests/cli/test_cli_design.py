@@ -222,3 +222,11 @@ def test_help_does_not_import_numpy():
     code = ("import sys; from smoothcli.cli.commands import design, tune; "
             "assert 'numpy' not in sys.modules and 'scipy' not in sys.modules, sorted(sys.modules)")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_help_lists_each_option_in_one_section():
+    from conftest import assert_each_option_in_one_section
+
+    from smoothcli.cli.commands.design import design
+
+    assert_each_option_in_one_section(design, "design", ["Filter", "Filter parameters", "Spectrum of a mesh", "Output"])

@@ -98,3 +98,11 @@ def test_directory_and_stdin(files, tmp_path):
 def test_help_has_a_worked_example():
     r = CliRunner().invoke(cli, ["info", "--help"])
     assert r.exit_code == 0 and "Examples:" in r.output and "smoothcli info bunny.ply" in r.output
+
+
+def test_help_lists_each_option_in_one_section():
+    from conftest import assert_each_option_in_one_section
+
+    from smoothcli.cli.commands.info import info
+
+    assert_each_option_in_one_section(info, "info", ["Input", "Output"])

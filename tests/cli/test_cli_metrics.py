@@ -360,3 +360,12 @@ def test_full_stdout_is_one_line_and_exit_1(files):
         p = subprocess.run([*_exe(), "metrics", files["ref"], files["ref"], "--csv", "--samples", SAMPLES],
                            stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
     assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_help_lists_each_option_in_one_section():
+    from conftest import assert_each_option_in_one_section
+
+    from smoothcli.cli.commands.metrics import metrics
+
+    assert_each_option_in_one_section(metrics, "metrics",
+                                      ["What to measure", "Quality gates", "Input and output", "Batch"])

@@ -160,3 +160,11 @@ def test_demo_writes_its_before_after_picture(tmp_path):
     panels = len([n for n in os.listdir(out) if n.endswith(".ply")])  # clean, noisy and each filter
     assert panels >= 5 and png_size(out / "sphere_before_after.png") == (panels * 320, 240)
     assert "sphere_before_after.png" in r.output  # says where
+
+
+def test_help_lists_each_option_in_one_section():
+    from conftest import assert_each_option_in_one_section
+
+    from smoothcli.cli.commands.render import render
+
+    assert_each_option_in_one_section(render, "render", ["Output", "Colour", "View", "Input"])

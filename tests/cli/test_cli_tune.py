@@ -230,3 +230,11 @@ def test_ctrl_c_in_any_command_exits_130(monkeypatch):
     monkeypatch.setitem(cli_main.COMMANDS, "stuck", ("stuck_module", "stuck", "A command that is interrupted."))
     r = CliRunner().invoke(cli, ["stuck"])
     assert r.exit_code == 130 and "interrupted" in r.stderr and "Aborted" not in r.output
+
+
+def test_help_lists_each_option_in_one_section():
+    from conftest import assert_each_option_in_one_section
+
+    from smoothcli.cli.commands.tune import tune
+
+    assert_each_option_in_one_section(tune, "tune", ["Search", "Fixed filter options", "Output"])

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import click
 
-from smoothcli.cli.options import boundary_option, filter_option, weights_option
+from smoothcli.cli.options import GroupedCommand, boundary_option, filter_option, option_in, weights_option
 from smoothcli.cli.output import ExitCode, fmt, json_safe
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -132,23 +132,25 @@ def _check_plot(plot, spectrum_path):
         sys.exit(ExitCode.FAILED)
 
 
-@click.command(context_settings=CONTEXT)
-@click.option("--filter", "filter_", type=click.Choice([s.name for s in _linear()]), default="taubin",
-              show_default=True, help="The linear filter to design (smoothcli filters lists them).")
+@click.command(cls=GroupedCommand, own_group="Output", order=("Filter", "Filter parameters", "Spectrum of a mesh"),
+               context_settings=CONTEXT)
+@option_in("Filter")("--filter", "filter_", type=click.Choice([s.name for s in _linear()]), default="taubin",
+                     show_default=True, help="The linear filter to design (smoothcli filters lists them).")
 @_with_filter_parameters
-@click.option("--max-gain", type=float, default=1.01, show_default=True,
-              help="Warn when the filter amplifies some frequency by more than this.")
+@option_in("Filter")("--max-gain", type=float, default=1.01, show_default=True,
+                     help="Warn when the filter amplifies some frequency by more than this.")
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as one JSON object.")
 @click.option("--plot", metavar="FILE", default=None,
               help="Draw f(k) on [0, 2], with the other linear filters at the same N for comparison, to FILE: "
                    ".png, .svg, .pdf or .jpg, from its extension (needs matplotlib: smoothcli[plot]).")
-@click.option("--spectrum", "spectrum_path", metavar="MESH", default=None,
-              help="Also take the eigenvalues of the mesh's operator K = I - W (exact up to 2000 vertices, a "
-                   "seeded Lanczos density estimate above) and show which of them the filter keeps.")
-@weights_option("Weights of the --spectrum operator.")
-@boundary_option("Boundary rule of the --spectrum operator.")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the --spectrum density estimate.")
+@option_in("Spectrum of a mesh")("--spectrum", "spectrum_path", metavar="MESH", default=None,
+                                 help="Also take the eigenvalues of the mesh's operator K = I - W (exact up to "
+                                      "2000 vertices, a seeded Lanczos density estimate above) and show which of "
+                                      "them the filter keeps.")
+@weights_option("Weights of the --spectrum operator.", group="Spectrum of a mesh")
+@boundary_option("Boundary rule of the --spectrum operator.", group="Spectrum of a mesh")
+@option_in("Spectrum of a mesh")("--seed", type=int, default=0, show_default=True,
+                                 help="Seed of the --spectrum density estimate.")
 def design(filter_, max_gain, as_json, plot, spectrum_path, weights, boundary, seed, **given):
     """Design a linear filter: its transfer function's figures (Taubin: mu from the pass band).
 

@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from smoothcli.cli.options import FORMATS
+from smoothcli.cli.options import FORMATS, GroupedCommand, option_in
 from smoothcli.cli.output import ExitCode, fmt, json_safe, one_line
 
 
@@ -48,12 +48,13 @@ def _table(path, d):
     return t
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(cls=GroupedCommand, own_group="Output", order=("Input",),
+               context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("sources", metavar="SOURCE...", nargs=-1, required=True)
 @click.option("--json", "as_json", is_flag=True,
               help="Print a JSON list with one object per file (always a list, even for one file).")
-@click.option("-f", "--format", "format", type=click.Choice(FORMATS, case_sensitive=False), default=None,
-              help="Format of standard input ('-').")
+@option_in("Input")("-f", "--format", "format", type=click.Choice(FORMATS, case_sensitive=False), default=None,
+                    help="Format of standard input ('-').")
 @click.option("-q", "--quiet", is_flag=True,
               help="Print nothing but the errors: the exit code says whether every file could be read.")
 def info(sources, as_json, format, quiet):

@@ -14,7 +14,7 @@ import sys
 import click
 
 from smoothcli.analysis.metric_keys import DEFAULT_SAMPLES, KEYS
-from smoothcli.cli.options import FORMATS, check_format, executor_options
+from smoothcli.cli.options import FORMATS, GroupedCommand, check_format, executor_options, option_in
 from smoothcli.cli.output import ExitCode, fmt, one_line
 
 # The people's table when several candidates share it and --only is not given: one size ratio (the most
@@ -334,22 +334,24 @@ def _results(rows, keys, as_json, as_csv, quiet, explicit, folders):
     _emit(write)
 
 
-@click.command(help=HELP, context_settings={"max_content_width": 100})
+@click.command(cls=GroupedCommand, own_group="Input and output", order=("What to measure", "Quality gates"),
+               help=HELP, context_settings={"max_content_width": 100})
 @click.argument("reference", metavar="REFERENCE")
 @click.argument("candidates", metavar="CANDIDATE...", nargs=-1, required=True)
 @click.option("--json", "as_json", is_flag=True,
               help="A JSON list, one object per candidate (null where n/a).")
 @click.option("--csv", "as_csv", is_flag=True,
               help="CSV: a header and one row per candidate (empty where n/a).")
-@click.option("--only", metavar="KEY,KEY", callback=_parse_only, default=None,
+@option_in("What to measure")("--only", metavar="KEY,KEY", callback=_parse_only, default=None,
               help="Report (and compute) only these figures (comma-separated keys, in this order).")
-@click.option("--max-volume-change", type=float, callback=_threshold, default=None, metavar="PCT",
+@option_in("Quality gates")("--max-volume-change", type=float, callback=_threshold, default=None, metavar="PCT",
               help="Gate: fail (exit 3) when |volume_ratio - 1| x 100 > PCT.")
-@click.option("--max-hausdorff", type=float, callback=_threshold, default=None, metavar="REL",
+@option_in("Quality gates")("--max-hausdorff", type=float, callback=_threshold, default=None, metavar="REL",
               help="Gate: fail (exit 3) when hausdorff_relative > REL.")
-@click.option("--max-normal-error", type=float, callback=_threshold, default=None, metavar="DEG",
+@option_in("Quality gates")("--max-normal-error", type=float, callback=_threshold, default=None, metavar="DEG",
               help="Gate: fail (exit 3) when normal_error_deg > DEG.")
-@click.option("--samples", type=click.IntRange(min=0), default=DEFAULT_SAMPLES, show_default=True,
+@option_in("What to measure")("--samples", type=click.IntRange(min=0), default=DEFAULT_SAMPLES,
+              show_default=True,
               metavar="N",
               help="Refinement points per direction for the Hausdorff bound (more: tighter "
                    "hausdorff_sampling_bound, slower).")

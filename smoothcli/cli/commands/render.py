@@ -11,7 +11,7 @@ import sys
 
 import click
 
-from smoothcli.cli.options import FORMATS, check_format
+from smoothcli.cli.options import FORMATS, GroupedCommand, check_format, option_in
 from smoothcli.cli.output import ExitCode, one_line
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -30,38 +30,38 @@ def _parse_size(ctx, param, value):
     return w, h
 
 
-@click.command(context_settings=CONTEXT)
+@click.command(cls=GroupedCommand, own_group="Output", context_settings=CONTEXT)
 @click.argument("meshes", metavar="MESH...", nargs=-1, required=True)
 @click.option("-o", "--output", required=True, metavar="OUT.png",
               help="The PNG to write (a name ending in .png; written atomically; '-' for standard output).")
 @click.option("--label", "labels", multiple=True, metavar="TEXT",
               help="Caption of a panel, once per MESH in order (default: the file names).")
-@click.option("--reference", metavar="CLEAN", default=None,
-              help="Colour every mesh by its exact distance (per vertex) to this surface.")
-@click.option("--color-by", type=click.Choice(["distance", "normal-error"]), default=None,
-              help="With --reference: distance (default), or normal-error: each face by the angle between "
-                   "its normal and that of the same face of CLEAN.")
-@click.option("--color-max", type=click.FloatRange(min=0, min_open=True), default=None, metavar="VALUE",
-              help="Top of the colour scale, in mesh units (degrees for normal-error); larger values take its "
-                   "colour. Default: the largest value over all the panels. Set it to compare pictures made "
-                   "apart, or to see past a few outliers (flipped faces).")
+@option_in("Colour")("--reference", metavar="CLEAN", default=None,
+                     help="Colour every mesh by its exact distance (per vertex) to this surface.")
+@option_in("Colour")("--color-by", type=click.Choice(["distance", "normal-error"]), default=None,
+                     help="With --reference: distance (default), or normal-error: each face by the angle between "
+                          "its normal and that of the same face of CLEAN.")
+@option_in("Colour")("--color-max", type=click.FloatRange(min=0, min_open=True), default=None, metavar="VALUE",
+                     help="Top of the colour scale, in mesh units (degrees for normal-error); larger values take its "
+                          "colour. Default: the largest value over all the panels. Set it to compare pictures made "
+                          "apart, or to see past a few outliers (flipped faces).")
 @click.option("--size", default="640x480", show_default=True, metavar="WxH", callback=_parse_size,
               help="Size of one panel in pixels: N meshes make an image N x W wide.")
-@click.option("--view", type=click.Choice(VIEWS), default=None,
-              help="Where the camera looks from, +Z up (front looks from -Y). Default iso, or top when every "
-                   "mesh is 2D.")
-@click.option("--azimuth", type=float, default=None, metavar="DEG",
-              help="Turn the camera about +Z from the view's direction (90 = right).")
-@click.option("--elevation", type=click.FloatRange(-90, 90), default=None, metavar="DEG",
-              help="Lift the camera above the horizon (90 = top).")
-@click.option("--shading", type=click.Choice(["flat", "smooth"]), default="flat", show_default=True,
-              help="flat shows every facet; smooth interpolates vertex normals.")
-@click.option("--edges", is_flag=True, help="Draw the faces' edges.")
+@option_in("View")("--view", type=click.Choice(VIEWS), default=None,
+                   help="Where the camera looks from, +Z up (front looks from -Y). Default iso, or top when every "
+                        "mesh is 2D.")
+@option_in("View")("--azimuth", type=float, default=None, metavar="DEG",
+                   help="Turn the camera about +Z from the view's direction (90 = right).")
+@option_in("View")("--elevation", type=click.FloatRange(-90, 90), default=None, metavar="DEG",
+                   help="Lift the camera above the horizon (90 = top).")
+@option_in("View")("--shading", type=click.Choice(["flat", "smooth"]), default="flat", show_default=True,
+                   help="flat shows every facet; smooth interpolates vertex normals.")
+@option_in("View")("--edges", is_flag=True, help="Draw the faces' edges.")
 @click.option("--background", type=click.Choice(["white", "transparent"]), default="white", show_default=True)
-@click.option("--palette", is_flag=True,
-              help="Write an 8-bit palette PNG (about a third of the size; for documentation).")
-@click.option("-f", "--format", "format", metavar="FMT", default=None, callback=check_format,
-              help=f"Format of a MESH or CLEAN given as '-' (standard input): {', '.join(FORMATS)}.")
+@option_in("Colour")("--palette", is_flag=True,
+                     help="Write an 8-bit palette PNG (about a third of the size; for documentation).")
+@option_in("Input")("-f", "--format", "format", metavar="FMT", default=None, callback=check_format,
+                    help=f"Format of a MESH or CLEAN given as '-' (standard input): {', '.join(FORMATS)}.")
 @click.option("--debug", is_flag=True, help="Show a traceback for an unexpected error.")
 def render(meshes, output, labels, reference, color_by, color_max, size, view, azimuth, elevation, shading,
            edges, background, palette, format, debug):

@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from smoothcli.cli.options import parse_pins
+from smoothcli.cli.options import GroupedCommand, option_in, parse_pins
 from smoothcli.cli.output import ExitCode, fmt
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -159,34 +159,37 @@ def _engine_kwargs(p):
             if q.name.rstrip("_") in p and q.name not in spec.command_derived}
 
 
-@click.command(context_settings=CONTEXT)
+_search, _fixed = option_in("Search"), option_in("Fixed filter options")  # --help sections (Output: the rest)
+
+
+@click.command(cls=GroupedCommand, own_group="Output", context_settings=CONTEXT)
 @click.argument("paths", metavar="[CLEAN] NOISY", nargs=-1, required=True)
-@click.option("--filter", "filter_", type=click.Choice(_tunable()), default="auto", show_default=True,
-              help="Filter whose parameters are searched; auto: every linear filter, within the one budget.")
-@click.option("--metric", type=click.Choice(METRICS), default="rms", show_default=True,
-              help="Error against CLEAN: rms vertex distance, Sun et al.'s ev, or mean face-normal angle "
-                   "(degrees).")
-@click.option("--budget", type=click.IntRange(min=1), default=200, show_default=True,
-              help="Most evaluations to spend; one evaluation is one filter run that measures every N "
-                   "at once.")
-@click.option("--tolerance", type=click.FloatRange(min=0), default=1.0, show_default=True, metavar="PCT",
-              help="Choose the cheapest setting (fewest passes) within PCT percent of the least error "
-                   "found; 0: the least error.")
-@click.option("--weights", type=click.Choice(_choices("weights")), default=None,
-              help="Neighbour weights (fixed, not searched) [default: the filter's, uniform; cotangent always "
-                   "uses cotangent weights].")
-@click.option("--boundary", type=click.Choice(_choices("boundary")), default=None,
-              help="Boundary rule (fixed, not searched) [default: the filter's, curve].")
-@click.option("--pin", "pinned", metavar="IDX,... | @FILE", callback=parse_pins, default=None,
-              help="Vertices that do not move.")
-@click.option("--implicit", is_flag=True, help="Cotangent: search implicit steps (time step and N).")
-@click.option("--max-volume-change", type=float, default=None, metavar="PCT",
-              help="Keep |volume change| within PCT percent.")
-@click.option("--max-iterations", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Largest N searched, not widened [default: the filter's, 300 for most, 200 for sinc, 50 "
-                   "for --implicit, widened up to 8 times when the chosen setting needs it].")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the random restarts and of the probes (without CLEAN).")
+@_search("--filter", "filter_", type=click.Choice(_tunable()), default="auto", show_default=True,
+         help="Filter whose parameters are searched; auto: every linear filter, within the one budget.")
+@_search("--metric", type=click.Choice(METRICS), default="rms", show_default=True,
+         help="Error against CLEAN: rms vertex distance, Sun et al.'s ev, or mean face-normal angle "
+              "(degrees).")
+@_search("--budget", type=click.IntRange(min=1), default=200, show_default=True,
+         help="Most evaluations to spend; one evaluation is one filter run that measures every N "
+              "at once.")
+@_search("--tolerance", type=click.FloatRange(min=0), default=1.0, show_default=True, metavar="PCT",
+         help="Choose the cheapest setting (fewest passes) within PCT percent of the least error "
+              "found; 0: the least error.")
+@_fixed("--weights", type=click.Choice(_choices("weights")), default=None,
+        help="Neighbour weights (fixed, not searched) [default: the filter's, uniform; cotangent always "
+             "uses cotangent weights].")
+@_fixed("--boundary", type=click.Choice(_choices("boundary")), default=None,
+        help="Boundary rule (fixed, not searched) [default: the filter's, curve].")
+@_fixed("--pin", "pinned", metavar="IDX,... | @FILE", callback=parse_pins, default=None,
+        help="Vertices that do not move.")
+@_fixed("--implicit", is_flag=True, help="Cotangent: search implicit steps (time step and N).")
+@_search("--max-volume-change", type=float, default=None, metavar="PCT",
+         help="Keep |volume change| within PCT percent.")
+@_search("--max-iterations", type=click.IntRange(min=1), default=None, metavar="N",
+         help="Largest N searched, not widened [default: the filter's, 300 for most, 200 for sinc, 50 "
+              "for --implicit, widened up to 8 times when the chosen setting needs it].")
+@_search("--seed", type=int, default=0, show_default=True,
+         help="Seed of the random restarts and of the probes (without CLEAN).")
 @click.option("--emit-command", is_flag=True,
               help="Print only the smoothcli command that reproduces the best result (summary to stderr).")
 @click.option("--json", "as_json", is_flag=True,
