@@ -383,3 +383,12 @@ def test_jobs_gives_the_same_figures_and_failures_as_one_process(tmp_path):
 
 def test_jobs_option_is_validated():
     assert run("a.ply", "b.ply", "-j", "0").exit_code == 2
+
+
+def test_help_lists_each_option_in_one_section():
+    from conftest import assert_each_option_in_one_section
+
+    from smoothcli.cli.commands.metrics import metrics
+
+    assert_each_option_in_one_section(metrics, "metrics",
+                                      ["What to measure", "Quality gates", "Input and output", "Batch"])

@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from smoothcli.cli.options import parse_pins
+from smoothcli.cli.options import GroupedCommand, option_in, parse_pins
 from smoothcli.cli.output import ExitCode, fmt
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -126,7 +126,10 @@ def _hints(res, max_iterations_given):
             continue
         if n is not None and e["parameter"] == n[0]:
             more = "a larger --max-iterations" if max_iterations_given else "a larger --budget"
-            out.append(f"hint: N = {e['value']} is the largest searched; {more} may do better")
+            top = res["ranges"].get(n[0], [None, e["value"]])[1]
+            where = "is the largest searched" if e["value"] == top else \
+                f"of {top} searched, where the error still fell by more than --tolerance over the last doubling"
+            out.append(f"hint: N = {e['value']} {where}; {more} may do better")
         else:
             out.append(f"hint: {e['parameter']} = {e['value']:g} is the widest searched; a larger --budget "
                        "may do better")
@@ -156,34 +159,37 @@ def _engine_kwargs(p):
             if q.name.rstrip("_") in p and q.name not in spec.command_derived}
 
 
-@click.command(context_settings=CONTEXT)
+_search, _fixed = option_in("Search"), option_in("Fixed filter options")  # --help sections (Output: the rest)
+
+
+@click.command(cls=GroupedCommand, own_group="Output", context_settings=CONTEXT)
 @click.argument("paths", metavar="[CLEAN] NOISY", nargs=-1, required=True)
-@click.option("--filter", "filter_", type=click.Choice(_tunable()), default="auto", show_default=True,
-              help="Filter whose parameters are searched; auto: every linear filter, within the one budget.")
-@click.option("--metric", type=click.Choice(METRICS), default="rms", show_default=True,
-              help="Error against CLEAN: rms vertex distance, Sun et al.'s ev, or mean face-normal angle "
-                   "(degrees).")
-@click.option("--budget", type=click.IntRange(min=1), default=200, show_default=True,
-              help="Most evaluations to spend; one evaluation is one filter run that measures every N "
-                   "at once.")
-@click.option("--tolerance", type=click.FloatRange(min=0), default=1.0, show_default=True, metavar="PCT",
-              help="Choose the cheapest setting (fewest passes) within PCT percent of the least error "
-                   "found; 0: the least error.")
-@click.option("--weights", type=click.Choice(_choices("weights")), default=None,
-              help="Neighbour weights (fixed, not searched) [default: the filter's, uniform; cotangent always "
-                   "uses cotangent weights].")
-@click.option("--boundary", type=click.Choice(_choices("boundary")), default=None,
-              help="Boundary rule (fixed, not searched) [default: the filter's, curve].")
-@click.option("--pin", "pinned", metavar="IDX,... | @FILE", callback=parse_pins, default=None,
-              help="Vertices that do not move.")
-@click.option("--implicit", is_flag=True, help="Cotangent: search implicit steps (time step and N).")
-@click.option("--max-volume-change", type=float, default=None, metavar="PCT",
-              help="Keep |volume change| within PCT percent.")
-@click.option("--max-iterations", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Largest N searched, not widened [default: 300, 50 for --implicit, widened up to 8 times "
-                   "when the best setting needs it].")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the random restarts and of the probes (without CLEAN).")
+@_search("--filter", "filter_", type=click.Choice(_tunable()), default="auto", show_default=True,
+         help="Filter whose parameters are searched; auto: every linear filter, within the one budget.")
+@_search("--metric", type=click.Choice(METRICS), default="rms", show_default=True,
+         help="Error against CLEAN: rms vertex distance, Sun et al.'s ev, or mean face-normal angle "
+              "(degrees).")
+@_search("--budget", type=click.IntRange(min=1), default=200, show_default=True,
+         help="Most evaluations to spend; one evaluation is one filter run that measures every N "
+              "at once.")
+@_search("--tolerance", type=click.FloatRange(min=0), default=1.0, show_default=True, metavar="PCT",
+         help="Choose the cheapest setting (fewest passes) within PCT percent of the least error "
+              "found; 0: the least error.")
+@_fixed("--weights", type=click.Choice(_choices("weights")), default=None,
+        help="Neighbour weights (fixed, not searched) [default: the filter's, uniform; cotangent always "
+             "uses cotangent weights].")
+@_fixed("--boundary", type=click.Choice(_choices("boundary")), default=None,
+        help="Boundary rule (fixed, not searched) [default: the filter's, curve].")
+@_fixed("--pin", "pinned", metavar="IDX,... | @FILE", callback=parse_pins, default=None,
+        help="Vertices that do not move.")
+@_fixed("--implicit", is_flag=True, help="Cotangent: search implicit steps (time step and N).")
+@_search("--max-volume-change", type=float, default=None, metavar="PCT",
+         help="Keep |volume change| within PCT percent.")
+@_search("--max-iterations", type=click.IntRange(min=1), default=None, metavar="N",
+         help="Largest N searched, not widened [default: the filter's, 300 for most, 200 for sinc, 50 "
+              "for --implicit, widened up to 8 times when the chosen setting needs it].")
+@_search("--seed", type=int, default=0, show_default=True,
+         help="Seed of the random restarts and of the probes (without CLEAN).")
 @click.option("--emit-command", is_flag=True,
               help="Print only the smoothcli command that reproduces the best result (summary to stderr).")
 @click.option("--json", "as_json", is_flag=True,
@@ -211,9 +217,11 @@ def tune(paths, filter_, metric, budget, tolerance, weights, boundary, pinned, i
 
     Among the settings within --tolerance of the least error (the error surface is a flat valley) the
     cheapest is chosen. The search widens its ranges (N, a small lambda, ...) when the chosen setting
-    lies on one of their ends; the bounds of the filter itself (lambda <= 1, Taubin's largest stable
-    lambda, the bilaplacian pass band 0) are not widened. --json says whether the setting is still at
-    an edge of the search (at_edge) and gives the ranges searched.
+    lies on one of their ends; N is at its end while the last doubling of N still gained more than
+    --tolerance (the least error at the largest N searched, and the cheapest N within --tolerance
+    above half of it). The bounds of the filter itself (lambda <= 1, Taubin's largest stable lambda,
+    the bilaplacian pass band 0) are not widened. --json says whether the setting is still at an edge
+    of the search (at_edge) and gives the ranges searched.
 
     Prints the best parameters, the error, the volume change and the runner-ups, and the command line
     that reproduces the result exactly (--emit-command), e.g. for a Makefile. Same --seed, same result.
