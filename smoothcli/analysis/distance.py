@@ -26,7 +26,7 @@ from smoothcli.backend import policy
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.cells import as_cells
 from smoothcli.mesh.geometry import as_vertices as _as_V
-from smoothcli.mesh.geometry import bbox_diagonal, lumped_mass, triangle_areas
+from smoothcli.mesh.geometry import bbox_diagonal, lumped_mass, triangle_areas, unit_scale
 
 # Triangles from which a search imports numba for its compiled refinement (about 0.3 s once, what
 # one search over a few thousand triangles costs); below, only when numba is already loaded.
@@ -501,30 +501,6 @@ def distance_to_shape(points, V, cells=None) -> np.ndarray:
         return np.zeros(0)
     scale = unit_scale(V)
     return ShapeIndex(V / scale, cells).distance(P / scale) * scale
-
-
-def unit_scale(V) -> float:
-    """The power of two that brings a shape to coordinates of order 1 without rounding anything:
-    the smallest one above the largest half-extent of its bounding box (1 when that is 0 or not
-    finite). Every figure of :mod:`smoothcli.analysis.metrics` is computed on ``V / unit_scale(V)``
-    (of the reference), so none underflows or overflows at extreme scales, and a shape scaled by a
-    power of two gives bit-identical relative figures.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> unit_scale(np.array([[0., 0], [3e-200, 4e-200]])) == 2.0 ** -663
-    True
-    >>> unit_scale(np.array([[1., 1]]))
-    1.0
-    """
-    V = _as_V(V)
-    if not len(V) or not np.isfinite(V).all():
-        return 1.0
-    ext = float(np.max(V.max(axis=0) / 2.0 - V.min(axis=0) / 2.0))  # halves: no overflow at 1e308
-    if not (ext > 0 and math.isfinite(ext)):
-        return 1.0
-    return math.ldexp(1.0, math.frexp(ext)[1])
 
 
 # --- sampling and surface distances ---------------------------------------------------------------

@@ -15,6 +15,8 @@ Every module that needs a face area, a normal, an edge length or the lumped mass
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from smoothcli.errors import ParameterError
@@ -323,9 +325,10 @@ def measure(V, cells):
 SAFE_EXPONENT = 100  # beyond 2^±100 the squares of cross products (sizes^4) overflow or underflow
 
 
-def scale_exponent(V) -> int:
+def scale_exponent(V, always=False) -> int:
     """e such that ``np.ldexp(V, -e)`` has its largest magnitude in [0.5, 1), when that magnitude is
-    beyond 2^±100 (where normals, squared distances and tolerances overflow or underflow), else 0.
+    beyond 2^±100 (where normals, squared distances and tolerances overflow or underflow), else 0;
+    ``always``: whatever the magnitude (0 still for one that is 0 or not finite).
     Scaling by a power of two is exact, so what is computed on the scaled values is what the exact
     arithmetic on V gives, and for coordinates of ordinary size nothing changes at all.
 
@@ -333,14 +336,39 @@ def scale_exponent(V) -> int:
     --------
     >>> scale_exponent(np.array([[1e300, 0.0]])), scale_exponent(np.array([[3.0, -7.5]]))
     (997, 0)
+    >>> scale_exponent(np.array([[3.0, -7.5]]), always=True)
+    3
     """
     V = np.asarray(V, dtype=np.float64)
     if V.size == 0:
         return 0
     m = float(np.max(np.abs(V)))
-    if m == 0 or not np.isfinite(m) or 2.0 ** -SAFE_EXPONENT <= m <= 2.0 ** SAFE_EXPONENT:
+    if m == 0 or not np.isfinite(m):
+        return 0
+    if not always and 2.0 ** -SAFE_EXPONENT <= m <= 2.0 ** SAFE_EXPONENT:
         return 0
     return int(np.frexp(m)[1])
+
+
+def unit_scale(V) -> float:
+    """The power of two that brings a shape to coordinates of order 1 without rounding anything:
+    the smallest one above the largest half-extent of its bounding box (1 when that is 0 or not
+    finite). Every figure of :mod:`smoothcli.analysis.metrics` is computed on ``V / unit_scale(V)``
+    (of the reference), so none underflows or overflows at extreme scales, and a shape scaled by a
+    power of two gives bit-identical relative figures.
+
+    Examples
+    --------
+    >>> unit_scale(np.array([[0., 0], [3e-200, 4e-200]])) == 2.0 ** -663
+    True
+    >>> unit_scale(np.array([[1., 1]]))
+    1.0
+    """
+    V = as_vertices(V)
+    if not len(V) or not np.isfinite(V).all():
+        return 1.0
+    half_extents = V.max(axis=0) / 2.0 - V.min(axis=0) / 2.0  # halves: no overflow at 1e308
+    return math.ldexp(1.0, scale_exponent(half_extents, always=True))
 
 
 def unit_scaled(V) -> np.ndarray:
