@@ -76,3 +76,17 @@ def test_lumped_mass_sums_to_area_and_measure_of_cube():
     quads = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
     assert measure(CUBE_V, quads) == ("volume", pytest.approx(1.0, abs=1e-15))
     assert mean_edge_length(CUBE_V, None) is None
+
+
+def test_unit_scale_is_one_definition_of_the_power_of_two_scale():
+    from smoothcli.analysis import distance, metrics
+    from smoothcli.mesh import geometry
+
+    assert distance.unit_scale is geometry.unit_scale is metrics.unit_scale
+    V = np.array([[3.0, -7.5, 1.0], [-1.0, 0.5, 2.0]])  # largest half-extent 4: the next power of two is 8
+    for e in (-1000, -120, 0, 120, 1000):
+        W = V * 2.0 ** e
+        assert geometry.unit_scale(W) == 2.0 ** (3 + e)
+        # scale_exponent scales by the largest magnitude (7.5 -> 2^3) and only beyond 2^±100 unless always
+        assert geometry.scale_exponent(W, always=True) == 3 + e
+        assert geometry.scale_exponent(W) == (3 + e if abs(e) > 100 else 0)
