@@ -12,7 +12,7 @@ import threading
 from smoothcli.errors import InputError
 from smoothcli.io.sources import os_problem
 
-__all__ = ["ReadOnlyFileError", "atomic_write", "make_parents", "remove_leftovers"]
+__all__ = ["ReadOnlyFileError", "atomic_write", "make_parents", "remove_leftovers", "too_long"]
 
 _UMASK_LOCK = threading.Lock()
 _TEMP_EXTRA = len("." + "." + "XXXXXXXX" + ".tmp")  # what the temporary name adds to the file's name
@@ -183,10 +183,35 @@ def remove_leftovers(path) -> list:
     return removed
 
 
+def too_long(path) -> str | None:
+    """Why the system cannot take ``path`` for an atomic write, or None: its absolute form with the
+    temporary name's bytes is at least PATH_MAX (4096 on Linux; every call on it would fail with
+    "File name too long", and ``os.makedirs`` on a path of thousands of levels exceeds Python's
+    recursion limit first).
+
+    Examples
+    --------
+    >>> too_long("a/" * 2100 + "out.ply")
+    'the path is too long (... bytes; the system takes fewer than ...)'
+    >>> too_long("out.ply") is None
+    True
+    """
+    try:
+        limit = os.pathconf("/", "PC_PATH_MAX")
+    except (OSError, ValueError, AttributeError):
+        limit = 4096
+    size = len(os.fsencode(os.path.abspath(os.fspath(path))))
+    if size + 1 + _TEMP_EXTRA >= limit:  # + the temporary name's bytes (and its dot)
+        return f"the path is too long ({size} bytes; the system takes fewer than {limit - 1 - _TEMP_EXTRA})"
+    return None
+
+
 def make_parents(path) -> None:
-    """Create the missing parent directories of the output ``path`` (like ``mkdir -p``), or raise an
-    :class:`~smoothcli.errors.InputError` naming ``path`` and the problem: a parent that is a file is
-    "the parent X is not a directory" (``os.makedirs`` says ``X: File exists``).
+    """Create the missing parent directories of the output ``path`` (like ``mkdir -p``, one level at a
+    time: no recursion, whatever the depth), or raise an :class:`~smoothcli.errors.InputError` naming
+    ``path`` and the problem, before creating any: a parent that is a file is "the parent X is not a
+    directory" (``os.makedirs`` says ``X: File exists``), a path too long for the system is said
+    (:func:`too_long`).
 
     Examples
     --------
@@ -199,14 +224,35 @@ def make_parents(path) -> None:
     Traceback (most recent call last):
     ...
     smoothcli.errors.InputError: .../afile/out.ply: cannot write: the parent .../afile is not a directory
+    >>> make_parents(os.path.join(d, "x/" * 2100, "out.ply"))
+    Traceback (most recent call last):
+    ...
+    smoothcli.errors.InputError: ...: cannot write: the path is too long (... bytes; the system takes fewer than ...)
+    >>> os.path.exists(os.path.join(d, "x"))
+    False
     """
-    parent = os.path.dirname(os.fspath(path))
+    path = os.fspath(path)
+    parent = os.path.dirname(path)
     if not parent or os.path.isdir(parent):
         return
-    try:
-        os.makedirs(parent, exist_ok=True)
-    except FileExistsError:  # what makedirs says of a file in the way
-        raise InputError(path, os_problem(NotADirectoryError(errno.ENOTDIR, "Not a directory"), path,
-                                          writing=True)) from None
-    except OSError as e:
-        raise InputError(path, os_problem(e, path, writing=True)) from None
+    problem = too_long(path)
+    if problem:
+        raise InputError(path, f"cannot write: {problem}")
+    missing = []
+    while parent and not os.path.lexists(parent):
+        missing.append(parent)
+        up = os.path.dirname(parent)
+        if up == parent:
+            break
+        parent = up
+    not_a_directory = NotADirectoryError(errno.ENOTDIR, "Not a directory")
+    if parent and os.path.lexists(parent) and not os.path.isdir(parent):
+        raise InputError(path, os_problem(not_a_directory, path, writing=True))
+    for folder in reversed(missing):
+        try:
+            os.mkdir(folder)
+        except FileExistsError:  # made meanwhile (another worker), or a file in the way
+            if not os.path.isdir(folder):
+                raise InputError(path, os_problem(not_a_directory, path, writing=True)) from None
+        except OSError as e:
+            raise InputError(path, os_problem(e, path, writing=True)) from None

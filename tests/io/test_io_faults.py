@@ -462,6 +462,26 @@ def test_link_loops_and_files_in_the_way_are_named(tmp_path):
     assert (tmp_path / "new" / "deeper").is_dir()
 
 
+def test_make_parents_goes_deeper_than_the_recursion_limit_and_refuses_a_path_past_path_max(tmp_path):
+    depth = sys.getrecursionlimit() + 100  # os.makedirs recurses once a level: RecursionError here
+    out = os.path.join(str(tmp_path), *["d"] * depth, "out.ply")
+    assert len(out) < 4000
+    make_parents(out)
+    assert os.path.isdir(os.path.dirname(out))
+    write_shape(noisy_sphere(0), out)
+    assert read_shape(out).vertices.shape == noisy_sphere(0).vertices.shape
+    os.unlink(out)
+    folder = os.path.dirname(out)
+    while folder != str(tmp_path):  # rmtree recurses too: remove the folders one level at a time
+        os.rmdir(folder)
+        folder = os.path.dirname(folder)
+    too_deep = os.path.join(str(tmp_path), *["d"] * 2100, "out.ply")
+    too_long = r"cannot write: the path is too long \(\d+ bytes; the system takes fewer than \d+\)$"
+    with pytest.raises(InputError, match=too_long):
+        make_parents(too_deep)
+    assert os.listdir(tmp_path) == []  # refused before any folder is made
+
+
 # ---------------------------------------------------------------------------------------------------
 # which extensions a folder walk takes
 # ---------------------------------------------------------------------------------------------------

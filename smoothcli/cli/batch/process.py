@@ -13,7 +13,6 @@ import contextlib
 import errno
 import inspect
 import io
-import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -49,9 +48,9 @@ def write_output(task: Task, shape, guard=NO_SIGNALS) -> None:
             write_shape(shape, sys.stdout.buffer, format=task.out_format, encoding=task.encoding)
             sys.stdout.buffer.flush()
         else:
-            parent = os.path.dirname(task.output)
-            if parent:
-                os.makedirs(parent, exist_ok=True)
+            from smoothcli.io.atomic import make_parents
+
+            make_parents(task.output)
             write_shape(shape, task.output, encoding=task.encoding)
 
 
@@ -101,7 +100,7 @@ def read_bytes(task: Task) -> bytes:
 def write_bytes(task: Task, data: bytes, guard=NO_SIGNALS) -> None:
     """Write ``data`` (the bytes :func:`encode` gave) to ``task.output`` as :func:`write_output`
     writes a shape: atomically, creating its folder, or to stdout; the same one-line errors."""
-    from smoothcli.io import atomic_write
+    from smoothcli.io.atomic import atomic_write, make_parents
     from smoothcli.io.sources import os_problem
 
     with guard.writing():
@@ -109,10 +108,8 @@ def write_bytes(task: Task, data: bytes, guard=NO_SIGNALS) -> None:
             sys.stdout.buffer.write(data)
             sys.stdout.buffer.flush()
             return
-        parent = os.path.dirname(task.output)
+        make_parents(task.output)
         try:
-            if parent:
-                os.makedirs(parent, exist_ok=True)
             with atomic_write(task.output) as f:
                 f.write(data)
         except OSError as e:

@@ -123,10 +123,8 @@ def write_report(path, tasks, results, params, opts, guard, earlier=()) -> None:
         sys.stdout.write(text)
         sys.stdout.flush()
         return
-    from smoothcli.io import atomic_write
+    from smoothcli.io.atomic import atomic_write, make_parents
 
-    parent = os.path.dirname(path)
-    if parent:
-        os.makedirs(parent, exist_ok=True)
+    make_parents(path)
     with guard.writing(), atomic_write(path, "w", encoding="utf-8") as f:
         f.write(text)

@@ -643,9 +643,8 @@ def _write_heatmap(ref, cand, path, vmax):
     """The candidate as a PLY heat map at ``path`` (atomically, folders made as needed)."""
     from smoothcli.analysis.heatmap import heatmap_shape
     from smoothcli.io import write_shape
+    from smoothcli.io.atomic import make_parents
 
     shape, _ = heatmap_shape(ref, cand, vmax)
-    parent = os.path.dirname(path)
-    if parent:
-        os.makedirs(parent, exist_ok=True)
+    make_parents(path)
     write_shape(shape, path, format="ply")
