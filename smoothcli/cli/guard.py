@@ -70,8 +70,9 @@ def clash(path, sources=(), outputs=(), what="output"):
 
 
 def unwritable(path, create_parents=True):
-    """Why ``path`` cannot be written (a few words), or None: it is a directory, its parent is not a
-    directory, its folder does not exist (when the folder is not created), or it is not writable.
+    """Why ``path`` cannot be written (a few words), or None: it is too long for the system, it is a
+    directory, its parent is not a directory, its folder does not exist (when the folder is not
+    created), or it is not writable.
 
     Examples
     --------
@@ -79,10 +80,17 @@ def unwritable(path, create_parents=True):
     >>> d = tempfile.mkdtemp(); f = os.path.join(d, "afile"); _ = open(f, "w").write("x")
     >>> unwritable(os.path.join(f, "r.json")), unwritable(d), unwritable(os.path.join(d, "new", "r.json"))
     ('parent is not a directory', 'is a directory', None)
+    >>> unwritable("a/" * 2100 + "r.json")
+    'the path is too long (... bytes; the system takes fewer than ...)'
     >>> unwritable(os.path.join(d, "new", "r.json"), create_parents=False)
     'its folder does not exist'
     """
+    from smoothcli.io.atomic import too_long
+
     try:
+        problem = too_long(path)
+        if problem:
+            return problem
         if os.path.isdir(path):
             return "is a directory"
         parent = os.path.dirname(os.path.abspath(path))
@@ -103,3 +111,34 @@ def unwritable(path, create_parents=True):
     except (OSError, ValueError, RecursionError) as e:
         return str(getattr(e, "strerror", None) or type(e).__name__)
     return None
+
+
+def check_output(path, sources=(), outputs=(), what="output", param_hint=None, create_parents=True):
+    """Stop the command before any work when it may not write ``path`` (a file, never ``-``): one of
+    its ``sources`` or another of its ``outputs`` (:func:`clash`: a usage error, exit 2), or a path
+    that cannot be written (:func:`unwritable`: one line naming it, exit 1).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> d = tempfile.mkdtemp(); src = os.path.join(d, "in.ply"); _ = open(src, "w").write("x")
+    >>> check_output(os.path.join(d, "out.png"), [src]) is None
+    True
+    >>> check_output(src, [src], what="picture", param_hint="'-o'")
+    Traceback (most recent call last):
+    ...
+    click.exceptions.BadParameter: ...: the picture would be the source ...; refusing to overwrite an input
+    """
+    import sys
+
+    import click
+
+    from smoothcli.cli.output import ExitCode
+
+    problem = clash(path, sources, outputs, what=what)
+    if problem:
+        raise click.BadParameter(problem, param_hint=param_hint)
+    problem = unwritable(path, create_parents=create_parents)
+    if problem:
+        click.echo(f"{path}: cannot write: {problem}", err=True)
+        sys.exit(ExitCode.FAILED)

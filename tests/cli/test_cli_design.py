@@ -129,7 +129,7 @@ def test_plot_with_a_non_image_extension_is_refused_before_any_work(tmp_path):
 def test_unwritable_plot_destinations_fail_before_any_work(tmp_path):
     r = run("--plot", tmp_path / "missing" / "f.png", "--json")
     assert r.exit_code == 1 and r.stdout == "" and r.stderr.strip().count("\n") == 0
-    assert "f.png: its folder does not exist" in r.stderr
+    assert "f.png: cannot write: its folder does not exist" in r.stderr
     (tmp_path / "d.png").mkdir()
     r = run("--plot", tmp_path / "d.png")
     assert r.exit_code == 1 and "is a directory" in r.stderr

@@ -107,12 +107,17 @@ def test_a_bad_file_is_exit_1_one_line_and_no_image(meshes, tmp_path, args, name
     assert sorted(os.listdir(tmp_path)) == ["out.png"]  # no temporary file left
 
 
-@needs_pyvista
-def test_an_unwritable_output_is_exit_1_naming_it(meshes, tmp_path):
+def test_an_unwritable_output_is_exit_1_naming_it_before_any_work(meshes, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # found before the renderer is needed
     out = tmp_path / "no" / "such" / "dir.png"
     r = run(meshes / "clean.ply", "-o", out, "--size", "32x24")
     assert r.exit_code == 1
-    assert r.stderr.strip().splitlines() == [f"{out}: No such file or directory"]
+    assert r.stderr.strip().splitlines() == [f"{out}: cannot write: its folder does not exist"]
+    (tmp_path / "afile").write_text("x")
+    r = run(meshes / "clean.ply", "-o", tmp_path / "afile" / "x.png")
+    assert r.exit_code == 1 and r.stderr.strip().splitlines() == [
+        f"{tmp_path / 'afile' / 'x.png'}: cannot write: parent is not a directory"]
+    assert sorted(os.listdir(tmp_path)) == ["afile"]
 
 
 @pytest.mark.parametrize("args", [
@@ -130,6 +135,63 @@ def test_a_mesh_is_never_overwritten(meshes):
     before = (meshes / "clean.ply").read_bytes()
     r = run(meshes / "clean.ply", "-o", meshes / "clean.ply")
     assert r.exit_code == 2 and (meshes / "clean.ply").read_bytes() == before
+
+
+@pytest.mark.parametrize("how", ["symlink", "hard link", "dot-dot", "reference"])
+def test_a_picture_naming_an_input_is_exit_2_before_any_work(meshes, tmp_path, monkeypatch, how):
+    """Through a .png symlink or hard link to an input, or '..': the one guard refuses it (exit 2),
+    before PyVista is imported (it is absent here), and the input is unchanged."""
+    monkeypatch.setitem(sys.modules, "pyvista", None)
+    source = tmp_path / "in.ply"
+    source.write_bytes((meshes / "clean.ply").read_bytes())
+    before = source.read_bytes()
+    args = [source]
+    if how == "symlink":
+        out = tmp_path / "pic.png"
+        out.symlink_to(source)
+    elif how == "hard link":
+        out = tmp_path / "pic.png"
+        os.link(source, out)
+    elif how == "dot-dot":
+        (tmp_path / "sub").mkdir()
+        link = tmp_path / "sub" / "pic.png"
+        link.symlink_to(source)
+        out = tmp_path / "sub" / ".." / "sub" / "pic.png"
+    else:  # the --reference is an input too
+        out = tmp_path / "ref.png"
+        out.symlink_to(source)
+        args = [meshes / "noisy.ply", "--reference", source]
+    r = run(*args, "-o", out)
+    assert r.exit_code == 2, r.output
+    assert "refusing to overwrite an input" in r.stderr and "Traceback" not in r.stderr
+    assert source.read_bytes() == before and os.stat(source).st_nlink == (2 if how == "hard link" else 1)
+
+
+@pytest.mark.parametrize("name", ["picture.ply", "picture.jpg", "picture", "picture.png.obj"])
+def test_a_picture_is_named_by_its_format_png(meshes, tmp_path, monkeypatch, name):
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # refused before the renderer is needed
+    r = run(meshes / "clean.ply", "-o", tmp_path / name)
+    assert r.exit_code == 2 and "the picture is a PNG" in r.stderr, r.output
+    assert os.listdir(tmp_path) == []
+
+
+@needs_pyvista
+def test_the_picture_is_written_atomically(meshes, tmp_path, monkeypatch):
+    """A write that fails half-way (a full disk) leaves the previous picture and no temporary file;
+    an upper-case .PNG is a PNG."""
+    out = tmp_path / "out.PNG"
+    out.write_bytes(b"the previous picture")
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "fsync", full_disk)  # the whole picture was handed over, the disk could not keep it
+        r = run(meshes / "clean.ply", "-o", out, "--size", "32x24")
+    assert r.exit_code == 1 and r.stderr.strip().splitlines() == [f"{out}: No space left on device"]
+    assert out.read_bytes() == b"the previous picture" and os.listdir(tmp_path) == ["out.PNG"]
+    r = run(meshes / "clean.ply", "-o", out, "--size", "32x24")
+    assert r.exit_code == 0 and png_size(out) == (32, 24) and os.listdir(tmp_path) == ["out.PNG"]
 
 
 def test_without_the_extra_exit_2_one_line_naming_it(meshes, tmp_path, monkeypatch):

@@ -116,15 +116,10 @@ def _check_plot(plot, spectrum_path):
         plot_format(plot)
     except ParameterError as e:
         raise click.BadParameter(str(e), param_hint="'--plot'") from None
-    from smoothcli.cli.guard import clash, unwritable
+    from smoothcli.cli.guard import check_output
 
-    same = clash(plot, [spectrum_path] if spectrum_path is not None else [], what="--plot")
-    if same:
-        raise click.BadParameter(same, param_hint="'--plot'")
-    problem = unwritable(plot, create_parents=False)
-    if problem:
-        click.echo(f"{plot}: {problem}", err=True)
-        sys.exit(ExitCode.FAILED)
+    check_output(plot, [spectrum_path] if spectrum_path is not None else [], what="--plot", param_hint="'--plot'",
+                 create_parents=False)
     try:
         import matplotlib  # noqa: F401
     except ImportError:

@@ -6,6 +6,7 @@ other command stay quick.
 """
 from __future__ import annotations
 
+import os
 import re
 import sys
 
@@ -89,6 +90,21 @@ def render(meshes, output, labels, reference, color_by, color_max, size, view, a
     Exit codes: 0 written; 1 a file could not be read or drawn, or OUT.png not written (one line naming
     it; no image is left); 2 usage error, or the render extra is missing.
     """
+    if labels and len(labels) != len(meshes):
+        raise click.UsageError(f"{len(labels)} --label for {len(meshes)} meshes: give one per MESH, in order")
+    if color_by is not None and reference is None:
+        raise click.UsageError("--color-by needs --reference CLEAN")
+    if (list(meshes) + [reference]).count("-") > 1:
+        raise click.UsageError("only one of MESH... and --reference can be '-' (standard input)")
+    if output != "-":  # before any work, and before PyVista is imported: the one guard of written files
+        from smoothcli.cli.guard import check_output
+
+        if os.path.splitext(output)[1].lower() != ".png":  # the format is the extension's: PNG
+            raise click.BadParameter(f"{output}: the picture is a PNG, name it OUT.png (or '-' for stdout)",
+                                     param_hint="'-o' / '--output'")
+        check_output(output, [m for m in (*meshes, reference) if m not in (None, "-")], what="picture",
+                     param_hint="'-o' / '--output'", create_parents=False)
+
     from smoothcli.errors import InputError, ParameterError
     from smoothcli.pictures import RENDER_MISSING, has_renderer, write_png
     from smoothcli.pictures import render as draw
@@ -99,14 +115,6 @@ def render(meshes, output, labels, reference, color_by, color_max, size, view, a
 
     if not has_renderer():
         fail(f"error: {RENDER_MISSING}", ExitCode.USAGE)
-    if labels and len(labels) != len(meshes):
-        raise click.UsageError(f"{len(labels)} --label for {len(meshes)} meshes: give one per MESH, in order")
-    if color_by is not None and reference is None:
-        raise click.UsageError("--color-by needs --reference CLEAN")
-    if output != "-" and not output.lower().endswith(".png"):  # also keeps a mesh from being overwritten
-        raise click.UsageError(f"-o {output}: the picture is a PNG, name it OUT.png (or '-' for stdout)")
-    if (list(meshes) + [reference]).count("-") > 1:
-        raise click.UsageError("only one of MESH... and --reference can be '-' (standard input)")
     try:
         image = draw(list(meshes), labels=list(labels) or None, reference=reference, color_by=color_by,
                      color_max=color_max, size=size, view=view, azimuth=azimuth, elevation=elevation,
