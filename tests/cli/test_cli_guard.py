@@ -148,3 +148,32 @@ def test_fuzzed_command_line_values_are_usage_errors_never_tracebacks(src, tmp_p
         assert r.exit_code == 2 and not (tmp_path / "o.ply").exists()
 
     check()
+
+
+DEEP = "a/" * 2100  # 4,200 bytes: past PATH_MAX, and os.makedirs would recurse 2,100 times
+
+
+@pytest.mark.parametrize("cmd", [
+    ("taubin", "in.ply", DEEP + "out.ply"),
+    ("taubin", "src", DEEP + "outdir"),  # a batch's output folder
+    ("taubin", "in.ply", "out.ply", "--report", DEEP + "r.json"),
+    ("noise", "in.ply", DEEP + "n.ply"),
+    ("convert", "in.ply", DEEP + "c.obj"),
+    ("design", "--plot", DEEP + "p.png"),
+    ("metrics", "in.ply", "in.ply", "--heatmap", DEEP + "h.ply"),
+    ("metrics", "in.ply", "in.ply", "src/b.ply", "--heatmap", DEEP + "maps"),
+    ("render", "in.ply", "-o", DEEP + "r.png"),
+], ids=lambda c: " ".join(c[:1] + tuple(a for a in c[1:] if DEEP not in a)))
+def test_a_2100_level_output_path_is_one_line_and_exit_1_for_every_output(src, tmp_path, monkeypatch, cmd):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "b.ply").write_bytes(src.read_bytes())
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # render refuses the path before it needs PyVista
+    r = CliRunner().invoke(cli, list(cmd))
+    assert r.exception is None or isinstance(r.exception, SystemExit), repr(r.exception)
+    lines = [ln for ln in r.stderr.strip().splitlines() if not ln.startswith("smoothcli taubin: 0 written")]
+    assert r.exit_code == 1 and lines, r.stderr
+    for line in lines:  # one line per output, naming it and the problem
+        assert line.startswith(DEEP) and "the path is too long (" in line, line
+    assert "Traceback" not in r.output and "RecursionError" not in r.output
+    assert not (tmp_path / "a").exists() and not (tmp_path / "out.ply").exists()  # nothing made, no work written
