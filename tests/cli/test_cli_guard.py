@@ -163,6 +163,7 @@ DEEP = "a/" * 2100  # 4,200 bytes: past PATH_MAX, and os.makedirs would recurse 
     ("metrics", "in.ply", "in.ply", "--heatmap", DEEP + "h.ply"),
     ("metrics", "in.ply", "in.ply", "src/b.ply", "--heatmap", DEEP + "maps"),
     ("render", "in.ply", "-o", DEEP + "r.png"),
+    ("demo", "-q", "--output", DEEP + "demo"),
 ], ids=lambda c: " ".join(c[:1] + tuple(a for a in c[1:] if DEEP not in a)))
 def test_a_2100_level_output_path_is_one_line_and_exit_1_for_every_output(src, tmp_path, monkeypatch, cmd):
     monkeypatch.chdir(tmp_path)

@@ -125,8 +125,9 @@ def demo(output, sample, iterations, lambda_, pass_band, as_json, quiet):
     """
     import json
 
-    from smoothcli.errors import ParameterError, SmoothcliError
+    from smoothcli.errors import InputError, ParameterError, SmoothcliError
     from smoothcli.io import write_shape
+    from smoothcli.io.atomic import make_parents
     from smoothcli.pictures import before_after
     from smoothcli.samples import SAMPLES, for_writing
 
@@ -137,13 +138,16 @@ def demo(output, sample, iterations, lambda_, pass_band, as_json, quiet):
     ext = SAMPLES[sample].ext
     written = []
     try:
-        os.makedirs(output, exist_ok=True)
+        make_parents(os.path.join(output, ""))  # the folder itself, as the parent of its entries
         for name, shape in result["shapes"].items():
             path = os.path.join(output, f"{sample}_{result['stems'][name]}.{ext}")
             write_shape(for_writing(shape, ext), path)
             written.append(path)
         picture = before_after(result["shapes"], os.path.join(output, f"{sample}_before_after.png"))
         written += [picture] if picture else []
+    except InputError as e:  # names the file itself
+        click.echo(str(e), err=True)
+        sys.exit(ExitCode.FAILED)
     except (OSError, SmoothcliError) as e:
         where = getattr(e, "filename", None) or output
         click.echo(f"{where}: {getattr(e, 'strerror', None) or e}", err=True)
