@@ -10,7 +10,10 @@ polygons as fans and recomputes the facet normals.
 
 Telling the encodings apart: binary headers often start with "solid" too. A file is ASCII when it
 starts with "solid", its first line (the solid's name, of any length) and the 4 KiB after it are
-text, and a ``facet`` or ``endsolid`` keyword is there; anything else is binary. A binary file whose
+text, and a ``facet`` or ``endsolid`` keyword is there; anything else is binary. The facets of an ASCII
+file are those between its "solid NAME" and "endsolid NAME" lines (a name may hold any words, "facet"
+and "vertex" too). A file that looks like text with control bytes, but is no valid ASCII STL and whose
+binary reading does not fit its size, is said to be neither. A binary file whose
 size holds whole triangles beyond the count in its header is read to its size (the count is wrong,
 a warning says so); a few bytes beyond the last triangle are ignored.
 """
@@ -57,6 +60,8 @@ _STL_VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", re.IGNORECASE)
 
 _STL_FACET = re.compile(rb"facet\s+normal", re.IGNORECASE)
 _STL_KEYWORD = re.compile(rb"facet|endsolid", re.IGNORECASE)
+_STL_END = re.compile(rb"endsolid", re.IGNORECASE)
+_STL_END_LINE = re.compile(rb"^[ \t\r\f\v]*endsolid", re.IGNORECASE | re.MULTILINE)
 _AFTER_NAME = 4096  # how far past the solid's name an ASCII file must show a facet (or its end)
 _CONTROL = bytes(b for b in range(32) if b not in b"\t\n\v\f\r")  # bytes that text does not hold
 
@@ -98,13 +103,19 @@ def read(data, name, *, format="stl", weld_tolerance=None, **_):
     """Triangles of a binary or ASCII STL, welded (see the module notes)."""
     size = len(data)
     if _encoding(data) == "ascii":
-        return _read_stl_ascii(data, name, weld_tolerance)
+        try:
+            return _read_stl_ascii(data, name, weld_tolerance)
+        except InputError as e:  # text with control bytes: it may be a binary file cut short instead
+            cut = _binary_cut_short(data)
+            if cut is None or len(data[:84 + _AFTER_NAME].translate(None, _CONTROL)) == min(size, 84 + _AFTER_NAME):
+                raise
+            raise InputError(name, f"neither an ASCII STL ({e.problem}) nor a whole binary one ({cut})") from None
     if size < 84:
         raise InputError(name, f"too short for a binary STL ({size} bytes; the header alone is 84)")
     n_bin = struct.unpack_from("<I", data, 80)[0]
-    if 84 + 50 * n_bin > size:
-        raise InputError(name, f"truncated binary STL: the header says {n_bin} triangles "
-                               f"({84 + 50 * n_bin} bytes) but the file has {size} bytes")
+    cut = _binary_cut_short(data)
+    if cut:
+        raise InputError(name, cut)
     held, rest = divmod(size - 84, 50)
     if held > n_bin and rest == 0:  # whole triangles past the count: the count is wrong, not the data
         warnings.warn(f"{name}: the binary STL header says {n_bin} triangles but the file holds {held}; "
@@ -124,15 +135,42 @@ def read(data, name, *, format="stl", weld_tolerance=None, **_):
     return _stl_shape(P, name, weld_tolerance, record)
 
 
+def _ascii_body(data, first):
+    """(start, end) of the facets of an ASCII STL: after its "solid NAME" line and before its last
+    "endsolid NAME" line (None when there is none), so that a name holding "facet normal" or "vertex"
+    adds nothing. A file on one line has its facets right after "solid"."""
+    lead = len(data) - len(data.lstrip())
+    line_end = data.find(b"\n", lead)
+    start = lead + 5 if line_end < 0 else line_end + 1
+    tail = max(start, len(data) - (4096 + len(first)))  # "endsolid NAME" ends the file
+    ends = [m.start() for m in _STL_END_LINE.finditer(data, tail)] or [
+        m.start() for m in _STL_END.finditer(data, tail)]
+    return start, (ends[-1] if ends else None)
+
+
+def _binary_cut_short(data):
+    """What is missing from a binary STL whose header promises more triangles than its size holds,
+    or None."""
+    if len(data) < 84:
+        return None
+    n_bin = struct.unpack_from("<I", data, 80)[0]
+    if 84 + 50 * n_bin <= len(data):
+        return None
+    return (f"truncated binary STL: the header says {n_bin} triangles ({84 + 50 * n_bin} bytes) "
+            f"but the file has {len(data)} bytes")
+
+
 def _read_stl_ascii(data, name, weld_tolerance):
-    nfac = len(_STL_FACET.findall(data))
-    coords = _STL_VERTEX.findall(data)
+    first = data.lstrip().split(b"\n", 1)[0].strip()
+    start, end = _ascii_body(data, first)
+    stop = len(data) if end is None else end
+    nfac = len(_STL_FACET.findall(data, start, stop))
+    coords = _STL_VERTEX.findall(data, start, stop)
     if nfac == 0:
         raise InputError(name, "no vertices (the ASCII STL has no facets)")
     if len(coords) != 3 * nfac:
         raise InputError(name, f"ASCII STL has {len(coords)} vertices for {nfac} facets (need 3 each)")
-    first = data.lstrip().split(b"\n", 1)[0].strip()
-    if not re.search(rb"endsolid", data[-(4096 + len(first)):], re.IGNORECASE):  # "endsolid NAME"
+    if end is None:
         raise InputError(name, "truncated ASCII STL (no 'endsolid' at the end)")
     P = floats(list(chain.from_iterable(coords)), name, "vertex coordinate").reshape(-1, 3)
     solid = first[5:].strip().decode("utf-8", "replace")

@@ -209,6 +209,27 @@ def test_binary_stl_bytes_past_its_triangles_are_said():
         read_bytes(binary_stl(V[F], count=81), "stl")
 
 
+def test_ascii_stl_keywords_in_the_solid_name_add_no_facets():
+    """Found by the layout fuzz test: the name line (and the endsolid line) is text, not facets."""
+    V, F = icosphere(1)
+    name = "part facet normal 0 0 1 outer loop vertex 1 2 3 vertex 4 5 6 vertex 7 8 9 endloop endfacet"
+    s = read_bytes(ascii_stl(V[F], name=name), "stl")
+    assert len(s.faces) == 80 and len(s.vertices) == len(V) and s.record.solid == name
+    one_line = ascii_stl(V[F][:1], name="x").replace(b"\n", b" ")  # a whole file on one line still reads
+    assert read_bytes(one_line, "stl").vertices.tolist() == V[F[0]].tolist()
+
+
+def test_binary_stl_with_a_solid_header_and_a_count_too_long_says_it_is_truncated():
+    """Found by the layout fuzz test: a "solid ... facet" header whose binary reading does not fit its
+    size was reported as an ASCII file without facets; the message now names both readings."""
+    V, F = icosphere(1)
+    data = binary_stl(V[F], header=b"solid part, facets in binary", count=81)
+    both = (r"neither an ASCII STL \(.*\) nor a whole binary one \(truncated binary STL: the header says 81 "
+            r"triangles \(4134 bytes\) but the file has 4084 bytes\)$")
+    with pytest.raises(InputError, match=both):
+        read_bytes(data, "stl")
+
+
 # ---------------------------------------------------------------------------------------------------
 # OBJ comments, OFF layouts, point-list headers
 # ---------------------------------------------------------------------------------------------------
