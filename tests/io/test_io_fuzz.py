@@ -261,3 +261,186 @@ def test_headers_with_arbitrary_bodies(fmt, which, body):
     prefix, holds = PREFIXES[fmt][which % len(PREFIXES[fmt])]
     outcome, result = feed(prefix + body, fmt, keep=True)
     assert outcome == "error" or holds(result, body), (fmt, prefix + body)
+
+
+# ---------------------------------------------------------------------------------------------------
+# the layouts of round two, generated from random meshes: read back exactly, or a one-line error
+# ---------------------------------------------------------------------------------------------------
+
+LAYOUTS = settings(max_examples=40, deadline=None, database=None,
+                   suppress_health_check=[HealthCheck.too_slow])
+
+
+@st.composite
+def random_meshes(draw, polygons=False, float32=False):
+    """(V, faces): 5..16 vertices of any magnitude at least half a unit apart in units of their spacing (no
+    STL weld can merge two), every one used, numbered in the order the faces first visit them (as an STL
+    reader numbers them); triangles, or with ``polygons`` also quads and pentagons; ``float32``: values a
+    binary STL holds exactly."""
+    rng = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
+    n = draw(st.integers(5, 16))
+    cells = rng.choice(6 ** 3, n, replace=False)  # distinct points of a 6x6x6 grid, jittered by < 1/4
+    V = np.stack(np.unravel_index(cells, (6, 6, 6)), axis=1) + rng.uniform(-0.24, 0.24, (n, 3)) - 2.5
+    V = V * 2.0 ** draw(st.integers(-60, 60))
+    if float32:
+        V = V.astype(np.float32).astype(np.float64)
+    sizes = rng.choice([3, 4, 5], draw(st.integers(1, 2 * n))) if polygons else np.full(draw(st.integers(1, 2 * n)), 3)
+    faces = [rng.choice(n, k, replace=False) for k in sizes.tolist()]
+    first = dict.fromkeys(np.concatenate(faces).tolist())  # vertices in order of first use
+    order = np.array(list(first))
+    new = np.empty(n, dtype=np.int64)
+    new[order] = np.arange(len(order))
+    return V[order], [new[f] for f in faces]
+
+
+def encoded(V, faces, fmt, **kw):
+    b = io.BytesIO()
+    write_shape(Shape(V, faces), b, format=fmt, **kw)
+    return b.getvalue()
+
+
+def assert_reads_exactly(data, fmt, V, faces):
+    outcome, shape = feed(data, fmt, keep=True)
+    assert outcome == "shape", shape
+    assert shape.vertices.tobytes() == np.ascontiguousarray(V, dtype=np.float64).tobytes()  # bit for bit
+    assert [np.asarray(f).tolist() for f in shape.faces] == [f.tolist() for f in faces]
+    return shape
+
+
+def assert_one_line_error(data, fmt, *words):
+    outcome, msg = feed(data, fmt, keep=True)
+    assert outcome == "error", "a corrupted file was read"
+    assert all(w in msg for w in words), msg
+    return msg
+
+
+NAME_TEXT = st.lists(st.sampled_from(list("abc XYZ 019.-_:;#/\t") + [
+    "facet", "facet normal 0 0 1 ", "vertex 1 2 3 ", "endsolid", "outer loop", "solid"]), max_size=30).map("".join)
+
+
+@given(mesh=random_meshes(float32=True), name=NAME_TEXT, trailing=st.binary(max_size=49))
+@LAYOUTS
+def test_binary_stl_whose_header_says_solid_reads_exactly(mesh, name, trailing):
+    V, faces = mesh
+    body = encoded(V, faces, "stl", encoding="binary")[80:]
+    header = ("solid " + name).encode()[:80].ljust(80, b" ")
+    assert_reads_exactly(header + body + trailing, "stl", V, faces)  # a few bytes past the last triangle
+
+
+@given(mesh=random_meshes(), name=st.lists(NAME_TEXT, min_size=1, max_size=80).map("".join),
+       length=st.integers(0, 6000))
+@LAYOUTS
+def test_ascii_stl_with_a_long_solid_name_reads_exactly(mesh, name, length):
+    V, faces = mesh
+    name = (name * (length // max(1, len(name)) + 1))[:length].replace("\t", " ")
+    data = encoded(V, faces, "stl", encoding="ascii").replace(b"smoothcli", name.encode())
+    assert_reads_exactly(data, "stl", V, faces)
+
+
+@given(mesh=random_meshes(float32=True), solid=st.booleans(), off_by=st.sampled_from([-1, 1]),
+       trailing=st.binary(max_size=49))
+@LAYOUTS
+def test_binary_stl_count_one_short_reads_every_triangle_and_one_long_is_an_error(mesh, solid, off_by, trailing):
+    V, faces = mesh
+    data = bytearray(encoded(V, faces, "stl", encoding="binary"))
+    if solid:
+        data[:80] = b"solid with facets".ljust(80, b" ")
+    struct.pack_into("<I", data, 80, len(faces) + off_by)
+    data = bytes(data) + trailing
+    if off_by == 1:  # the triangles the header promises are not there
+        assert_one_line_error(data, "stl", f"truncated binary STL: the header says {len(faces) + 1} triangles "
+                                           f"({84 + 50 * (len(faces) + 1)} bytes) but the file has {len(data)} bytes")
+        return
+    if not trailing:  # whole records past the count: all of them are read, and a warning says so
+        with pytest.warns(SmoothcliWarning, match=f"header says {len(faces) - 1} triangles but the file holds "
+                                                  f"{len(faces)}; reading all {len(faces)}"):
+            read_shape(io.BytesIO(data), format="stl")
+        assert_reads_exactly(data, "stl", V, faces)
+    elif len(faces) == 1:  # the header's count is 0: no triangles
+        assert_one_line_error(data, "stl", "no vertices (the STL has no triangles)")
+    else:  # the count and the size disagree (the extra bytes may be junk): the count holds, never silently
+        with pytest.warns(SmoothcliWarning, match=f"{50 + len(trailing)} bytes after the {len(faces) - 1} triangles"):
+            shape = read_shape(io.BytesIO(data), format="stl")
+        assert len(shape.faces) == len(faces) - 1
+
+
+COMMENT = st.text(st.sampled_from("abc 019.-#/v f\t"), max_size=30)
+
+
+@given(mesh=random_meshes(polygons=True), comments=st.lists(COMMENT, min_size=1, max_size=40),
+       every=st.booleans(), space=st.sampled_from(["", " ", "\t", "  "]), crlf=st.booleans())
+@LAYOUTS
+def test_obj_with_trailing_comments_reads_exactly(mesh, comments, every, space, crlf):
+    V, faces = mesh
+    lines = encoded(V, faces, "obj").split(b"\n")
+    out = []
+    for i, line in enumerate(lines):  # on every v and f line, or on every other one
+        if line and (every or i % 2):
+            line += (space + "#" + comments[i % len(comments)]).encode()
+        out.append(line)
+    data = (b"\r\n" if crlf else b"\n").join(out)
+    assert_reads_exactly(data, "obj", V, faces)
+
+
+@given(mesh=random_meshes(polygons=True), comment=COMMENT, which=st.integers(0, 10 ** 6),
+       damage=st.sampled_from(["drop a coordinate", "a bad number", "index past the end"]))
+@LAYOUTS
+def test_obj_with_comments_and_one_damaged_line_is_a_one_line_error(mesh, comment, which, damage):
+    V, faces = mesh
+    lines = encoded(V, faces, "obj").rstrip(b"\n").split(b"\n")
+    kind = b"f " if damage == "index past the end" else b"v "
+    rows = [i for i, ln in enumerate(lines) if ln.startswith(kind)]
+    i = rows[which % len(rows)]
+    toks = lines[i].split()
+    if damage == "drop a coordinate":
+        toks = toks[:-1]
+    elif damage == "a bad number":
+        toks[-1] += b".5.5"
+    else:
+        toks[-1] = str(len(V) + 1).encode()
+    lines[i] = b" ".join(toks)
+    data = b"\n".join(ln + b" #" + comment.encode() for ln in lines) + b"\n"
+    assert_one_line_error(data, "obj", {"drop a coordinate": "fewer than 3 coordinates",
+                                        "a bad number": "vertex coordinate",
+                                        "index past the end": f"refers to vertex {len(V) + 1}, outside the "
+                                                              f"{len(V)} vertices"}[damage])
+
+
+def off_relayout(data, rng, comment):
+    """The same OFF with its counts over one to three lines (or on the OFF line; the edge count left
+    out or not), comment lines and blank lines between any two lines, comments after some of them,
+    and CRLF line ends or not."""
+    head, counts, rest = data.split(b"\n", 2)
+    toks = counts.split()[:2] if rng.random() < 0.3 else counts.split()
+    cut = sorted(rng.choice(np.arange(1, len(toks)), int(rng.integers(0, len(toks))), replace=False).tolist())
+    parts = [b" ".join(toks[a:b]) for a, b in zip([0] + cut, cut + [len(toks)], strict=True)]
+    lines = ([head + b" " + parts[0]] + parts[1:]) if rng.random() < 0.3 else [head] + parts
+    lines += rest.rstrip(b"\n").split(b"\n")
+    out = [b"# " + comment] if rng.random() < 0.2 else []
+    for j, line in enumerate(lines):
+        if j and rng.random() < 0.3:
+            out.append(rng.choice([b"", b"   ", b"#" + comment, b"\t# " + comment]))
+        out.append(line + (b" # " + comment if rng.random() < 0.3 else b""))
+    nl = b"\r\n" if rng.random() < 0.2 else b"\n"
+    return nl.join(out) + nl
+
+
+@given(mesh=random_meshes(polygons=True), seed=st.integers(0, 2 ** 32 - 1), comment=COMMENT.map(str.encode))
+@LAYOUTS
+def test_off_with_counts_over_lines_comments_and_blank_lines_reads_exactly(mesh, seed, comment):
+    V, faces = mesh
+    data = off_relayout(encoded(V, faces, "off"), np.random.default_rng(seed), comment)
+    assert_reads_exactly(data, "off", V, faces)
+
+
+@given(mesh=random_meshes(polygons=True), seed=st.integers(0, 2 ** 32 - 1), comment=COMMENT.map(str.encode),
+       which=st.sampled_from([0, 1]), off_by=st.sampled_from([-1, 1]))
+@LAYOUTS
+def test_off_with_a_count_one_off_is_a_one_line_error(mesh, seed, comment, which, off_by):
+    V, faces = mesh
+    data = encoded(V, faces, "off")
+    head, counts, rest = data.split(b"\n", 2)
+    c = counts.split()
+    c[which] = str(int(c[which]) + off_by).encode()
+    data = off_relayout(head + b"\n" + b" ".join(c) + b"\n" + rest, np.random.default_rng(seed), comment)
+    assert_one_line_error(data, "off")
