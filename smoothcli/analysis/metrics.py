@@ -462,22 +462,30 @@ def ev(V_reference, cells_reference, V_candidate, cells_candidate=None, *, index
 # --- roughness ------------------------------------------------------------------------------------
 
 
-def _roughness(V, c):
-    e = c.edges()
-    if not len(e):
-        return None
+def _roughness(V, c, plan=None):
+    """Roughness of ``V`` on cells ``c``; ``plan``: :func:`_roughness_plan` of ``c``, when shared by
+    several shapes of the same connectivity."""
     n, d = V.shape
-    deg = np.bincount(e.ravel(), minlength=n)
-    keep = deg >= 2
+    e, deg, keep, bins = _roughness_plan(c, d) if plan is None else plan
+    if not len(e) or not keep.any():
+        return None
     A, B = V[e[:, 0]], V[e[:, 1]]
     h = float(np.linalg.norm(B - A, axis=1).mean())
-    if not keep.any() or h == 0:
+    if h == 0:
         return None
-    # the sum of each vertex's neighbours, every coordinate in one bincount (bin i * d + j)
-    bins = (np.concatenate([e[:, 0], e[:, 1]])[:, None] * d + np.arange(d)).ravel()
     total = np.bincount(bins, weights=np.concatenate([B, A]).ravel(), minlength=n * d).reshape(n, d)
     lap = total[keep] / deg[keep, None] - V[keep]
     return float(np.linalg.norm(lap, axis=1).mean() / h)
+
+
+def _roughness_plan(c, d):
+    """What roughness needs of the connectivity alone: the edges, each vertex's neighbour count,
+    the vertices with two or more, and the bins (i * d + j) summing every coordinate of the
+    neighbours in one bincount."""
+    e = c.edges()
+    deg = np.bincount(e.ravel(), minlength=c.n_vertices)
+    bins = (np.concatenate([e[:, 0], e[:, 1]])[:, None] * d + np.arange(d)).ravel()
+    return e, deg, deg >= 2, bins
 
 
 def roughness(V, cells):
@@ -648,8 +656,9 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
                 out["ev"] = _ev(C, cc, L, lambda used: back["vertex"][used])
         elif want_ev:
             out["ev"] = _ev(C, cc, L, lambda used: index_r.distance(C[used]))
+    plan = _roughness_plan(cr, R.shape[1]) if cc is cr and {"roughness", "roughness_reference"} <= W else None
     if "roughness" in W:
-        out["roughness"] = _roughness(C, cc)
+        out["roughness"] = _roughness(C, cc, plan)
     if "roughness_reference" in W:
-        out["roughness_reference"] = _roughness(R, cr)
+        out["roughness_reference"] = _roughness(R, cr, plan)
     return {k: _clean(k, out.get(k)) for k in want}

@@ -597,7 +597,10 @@ class _MeasureJob:
     def preload(self):
         """Import (and compile) what every pair needs before the workers are forked."""
         from smoothcli.analysis.distance import preload
+        from smoothcli.analysis.metric_keys import DISTANCE_KEYS
 
+        if not set(self.keys) & set(DISTANCE_KEYS):
+            return  # no search: nothing to import beforehand
         try:  # the run's size: the first reference's faces times the pairs
             faces = self._reference(self.jobs[0][0]).n_faces
         except Exception:
