@@ -459,8 +459,13 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
                     progress.stop()
                 err(failure(name(jobs[0][0]), e))
                 sys.exit(ExitCode.FAILED)
-        remote = iter(_pooled(jobs, heat_paths, refs, samples, needed, heatmap_max, debug, workers,
-                              None if progress is None else (lambda: progress.advance(task))))
+        try:
+            remote = iter(_pooled(jobs, heat_paths, refs, samples, needed, heatmap_max, debug, workers,
+                                  None if progress is None else (lambda: progress.advance(task))))
+        except BaseException:  # Ctrl-C: the workers are stopped; the bar too, before the message
+            if progress is not None:
+                progress.stop()
+            raise
         progress, pooled = None, progress  # advanced as the workers finish; stopped below
     else:
         pooled = None
