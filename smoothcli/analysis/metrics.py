@@ -527,9 +527,8 @@ NORMAL_KEYS = ("normal_error_deg", "normal_error_rms_deg", "flipped_faces")
 
 
 def _triangles_3d(shape) -> bool:
-    f = shape.faces
-    return (shape.vertices.shape[1] == 3 and isinstance(f, np.ndarray) and f.dtype != object and f.ndim == 2
-            and f.shape[1] == 3 and len(f) > 0 and not shape.lines)
+    """A 3D mesh of triangles alone (no polylines): its corners gather into one (m, 3, 3) array."""
+    return shape.kind == "triangle mesh" and shape.vertices.shape[1] == 3 and not shape.lines
 
 
 def _same_connectivity(a, b) -> bool:
