@@ -412,25 +412,11 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
     jobs, problems, folders = _jobs(reference, candidates)
     heat_paths = _heatmap_paths(heatmap, jobs) if heatmap and jobs else [None] * len(jobs)
 
-    from smoothcli.analysis.metrics import compare
-    from smoothcli.io import read_shape
-
     def err(line):
         click.echo(line, err=True)
 
-    def name(path):
-        return "<stdin>" if path == "-" else path
-
-    def read(path):
-        if path == "-":
-            return read_shape(sys.stdin.buffer, format=format)
-        return read_shape(path)
-
-    def failure(label, e):
-        return _failure(label, e, debug)
-
-    remote = None  # --executor dask: (metrics, heat map bytes, failure) of each job in order
-    if where != ("local", None):
+    remote = None  # (metrics, heat map bytes, failure) of each job in order
+    if where != ("local", None):  # --executor dask
         remote = _remote(jobs, heat_paths, folders, format, samples, needed_keys(only, thresholds), heatmap_max,
                          debug, where)
 
@@ -439,9 +425,8 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
     failed = bool(problems)
     keys = only or KEYS
     needed = needed_keys(only, thresholds)
-    refs = {}  # one reference read once, however many candidates
     rows, broken = [], False
-    progress = None
+    progress = pooled = None
     if not quiet and len(jobs) > 1 and sys.stderr.isatty():
         from rich.console import Console
         from rich.progress import Progress
@@ -449,58 +434,44 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
         progress = Progress(console=Console(stderr=True), transient=True)
         progress.start()
         task = progress.add_task("measuring", total=len(jobs))
-    workers = _workers(n_jobs, jobs) if remote is None else 1
-    if workers > 1:
-        if not folders:  # the one reference, read (and checked) here once: the workers inherit it
+    if remote is None:
+        from smoothcli.cli.batch.tasks import STDIO, Task
+
+        job = _MeasureJob(jobs, heat_paths, samples, needed, heatmap_max, debug, format)
+        if jobs and not folders:  # the one reference, read (and checked) once: without it nothing is measured
             try:
-                refs[jobs[0][0]] = read(jobs[0][0])
+                job.reference(jobs[0][0])
             except Exception as e:
                 if progress is not None:
                     progress.stop()
-                err(failure(name(jobs[0][0]), e))
+                err(_failure(_label(jobs[0][0]), e, debug))
                 sys.exit(ExitCode.FAILED)
-        try:
-            remote = iter(_pooled(jobs, heat_paths, refs, samples, needed, heatmap_max, debug, workers,
-                                  None if progress is None else (lambda: progress.advance(task))))
-        except BaseException:  # Ctrl-C: the workers are stopped; the bar too, before the message
-            if progress is not None:
-                progress.stop()
-            raise
-        progress, pooled = None, progress  # advanced as the workers finish; stopped below
-    else:
-        pooled = None
-        if remote is None and len(jobs) > 1:
-            _MeasureJob(jobs, heat_paths, refs, samples, needed, heatmap_max, debug).preload()
+        workers = _workers(n_jobs, jobs)
+        if workers > 1:
+            try:
+                remote = iter(_pooled(job, workers, None if progress is None else (lambda: progress.advance(task))))
+            except BaseException:  # Ctrl-C: the workers are stopped; the bar too, before the message
+                if progress is not None:
+                    progress.stop()
+                raise
+            progress, pooled = None, progress  # advanced as the workers finished; stopped below
+        else:
+            if len(jobs) > 1:
+                job.preload()
+            remote = (job.run(Task(i, cand, STDIO)).report for i, (_, cand, _) in enumerate(jobs))
     try:
         for (ref_path, path, _), heat in zip(jobs, heat_paths, strict=True):
-            label = name(path)
-            outcome = _next_outcome(remote) if remote is not None else None
+            label = _label(path)
             try:
-                if outcome is not None:
-                    m, heat_data, problem = outcome
-                    if problem is not None:
-                        err(problem)
-                        failed = True
-                        continue
-                    if heat_data is not None:
-                        _write_heatmap_bytes(heat, heat_data)
-                elif ref_path not in refs:
-                    refs.clear()
-                    try:
-                        refs[ref_path] = read(ref_path)
-                    except Exception as e:
-                        err(failure(name(ref_path), e))
-                        failed = True
-                        if not folders:  # without its reference no candidate can be measured
-                            sys.exit(ExitCode.FAILED)
-                        continue
-                if outcome is None:
-                    ref, cand = refs[ref_path], read(path)
-                    m = compare(ref, cand, samples=samples, keys=needed)
-                    if heat is not None:
-                        _write_heatmap(ref, cand, heat, heatmap_max)
+                m, heat_data, problem = _next_outcome(remote)
+                if problem is not None:
+                    err(problem)
+                    failed = True
+                    continue
+                if heat_data is not None:
+                    _write_heatmap_bytes(heat, heat_data)
             except Exception as e:
-                err(failure(label, e))
+                err(_failure(label, e, debug))
                 failed = True
                 continue
             finally:
@@ -513,7 +484,7 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
                 for line in notes:
                     err(line)
             broken = broken or bool(breaks)
-            rows.append((name(ref_path), label, m))
+            rows.append((_label(ref_path), label, m))
     finally:
         for bar in (progress, pooled):
             if bar is not None:
@@ -590,14 +561,15 @@ def _workers(n_jobs, jobs) -> int:
 
 
 class _MeasureJob:
-    """One pair of ``jobs`` per task (``task.index``), for the local worker pool: the Result's
-    ``report`` is the outcome ``(metrics, None, failure line or None)`` (the worker writes the heat map)."""
+    """One pair of ``jobs`` per task (``task.index``), run in this process or on the local worker pool:
+    the Result's ``report`` is the outcome ``(metrics, None, failure line or None)`` (the heat map is
+    written where the pair is measured)."""
 
     accepts_callback = False
 
-    def __init__(self, jobs, heat_paths, refs, samples, keys, vmax, debug):
-        self.jobs, self.heat_paths, self.refs = jobs, heat_paths, refs
-        self.samples, self.keys, self.vmax, self.debug = samples, keys, vmax, debug
+    def __init__(self, jobs, heat_paths, samples, keys, vmax, debug, fmt=None):
+        self.jobs, self.heat_paths, self.refs = jobs, heat_paths, {}  # refs: the last reference read
+        self.samples, self.keys, self.vmax, self.debug, self.fmt = samples, keys, vmax, debug, fmt
 
     def preload(self):
         """Import (and compile) what every pair needs before the workers are forked."""
@@ -607,30 +579,33 @@ class _MeasureJob:
         if not set(self.keys) & set(DISTANCE_KEYS):
             return  # no search: nothing to import beforehand
         try:  # the run's size: the first reference's faces times the pairs
-            faces = self._reference(self.jobs[0][0]).n_faces
+            faces = self.reference(self.jobs[0][0]).n_faces
         except Exception:
             faces = 0  # its pair reports the problem
         preload(faces * len(self.jobs))
 
-    def _reference(self, path):
-        if path not in self.refs:
-            from smoothcli.io import read_shape
+    def _read(self, path):
+        from smoothcli.io import read_shape
 
+        return read_shape(sys.stdin.buffer, format=self.fmt) if path == "-" else read_shape(path)
+
+    def reference(self, path):
+        """The reference at ``path``, read once however many candidates follow it."""
+        if path not in self.refs:
             self.refs.clear()
-            self.refs[path] = read_shape(path)
+            self.refs[path] = self._read(path)
         return self.refs[path]
 
     def run(self, task, guard=None, callback=None):
         from smoothcli.analysis.metrics import compare
         from smoothcli.cli.batch.tasks import OK, Result
-        from smoothcli.io import read_shape
 
         ref_path, path, _ = self.jobs[task.index]
         label = ref_path
         try:
-            ref = self._reference(ref_path)
+            ref = self.reference(ref_path)
             label = path
-            cand = read_shape(path)
+            cand = self._read(path)
             m = compare(ref, cand, samples=self.samples, keys=self.keys)
             heat = self.heat_paths[task.index]
             if heat is not None:
@@ -642,14 +617,14 @@ class _MeasureJob:
         return Result(task.index, OK, report=outcome)
 
 
-def _pooled(jobs, heat_paths, refs, samples, keys, vmax, debug, workers, advance):
-    """``--jobs N``: every pair measured by N forked workers; their outcomes in order (see
+def _pooled(job, workers, advance):
+    """``--jobs N``: every pair of ``job`` measured by N forked workers; their outcomes in order (see
     :func:`_remote`). A worker that dies fails its pair only."""
     from smoothcli.cli.batch.pool import ProcessPool
     from smoothcli.cli.batch.signals import StopSignals
     from smoothcli.cli.batch.tasks import STDIO, Task
 
-    outcomes = [None] * len(jobs)
+    outcomes = [None] * len(job.jobs)
 
     def collect(res):
         outcomes[res.index] = res.report if res.report is not None else (None, None, res.message)
@@ -657,10 +632,9 @@ def _pooled(jobs, heat_paths, refs, samples, keys, vmax, debug, workers, advance
             advance()
         return False
 
-    tasks = [Task(i, cand, heat_paths[i] or STDIO) for i, (_, cand, _) in enumerate(jobs)]
+    tasks = [Task(i, cand, job.heat_paths[i] or STDIO) for i, (_, cand, _) in enumerate(job.jobs)]
     with StopSignals("smoothcli metrics") as signals:
-        ProcessPool(workers, signals).run(tasks, _MeasureJob(jobs, heat_paths, refs, samples, keys, vmax, debug),
-                                          collect)
+        ProcessPool(workers, signals).run(tasks, job, collect)  # which preloads the job before forking
     return outcomes
 
 
