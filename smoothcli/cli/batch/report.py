@@ -4,8 +4,8 @@ Each object has ``source``, ``output``, ``command``, ``parameters`` (the transfo
 a trailing ``_`` dropped from names, e.g. ``lambda``) and ``status`` (``written``, ``skipped``,
 ``failed``, ``usage``; ``error`` holds the line of a failure, ``reason`` why a file was skipped:
 ``exists`` or ``up to date``). A written file also has ``metrics`` =
-``smoothcli.analysis.metrics.compare(source, output)`` (each figure once, under ``metrics``), computed
-where both shapes are in memory (in the worker).
+``smoothcli.analysis.metrics.compare(source, output, keys=REPORT_KEYS)`` (every figure but the distance
+ones, each once, under ``metrics``), computed where both shapes are in memory (in the worker).
 
 An interrupted batch writes the report of the files it finished. A resumed one (``--skip-existing``,
 ``--update``) merges into the report FILE already holds: a skipped file keeps its row from there
