@@ -8,14 +8,7 @@ segments and other dimensions stay on numpy.
 """
 import math
 
-import numba
-
-
-def _jit(func):
-    try:
-        return numba.njit(cache=True, nogil=True, fastmath=False)(func)
-    except Exception:  # no writable cache location (read-only install): compile in each process
-        return numba.njit(cache=False, nogil=True, fastmath=False)(func)
+from smoothcli.backend.jit_numba import njit as _jit
 
 
 @_jit

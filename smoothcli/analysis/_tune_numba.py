@@ -7,14 +7,7 @@ in the loop costs several times the rest). fastmath off, so results do not depen
 """
 import math
 
-import numba
-
-
-def _jit(func):
-    try:
-        return numba.njit(cache=True, nogil=True, fastmath=False)(func)
-    except Exception:  # no writable cache location (read-only install): compile in each process
-        return numba.njit(cache=False, nogil=True, fastmath=False)(func)
+from smoothcli.backend.jit_numba import njit as _jit
 
 
 @_jit

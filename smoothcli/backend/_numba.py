@@ -12,18 +12,9 @@ no fused multiply-add), so results do not depend on the CPU or on the thread cou
 
 Optional arrays are passed empty when not asked for (numba compiles one version per signature).
 """
-import numba
 import numpy as np
 
-
-def _jit(**options):
-    def decorate(func):
-        try:
-            return numba.njit(cache=True, nogil=True, fastmath=False, **options)(func)
-        except Exception:  # no writable cache location (read-only install): compile in each process
-            return numba.njit(cache=False, nogil=True, fastmath=False, **options)(func)
-
-    return decorate
+from smoothcli.backend.jit_numba import njit as _jit
 
 
 @_jit()

@@ -109,7 +109,7 @@ def test_kernel_failure_falls_back_for_good(monkeypatch, fresh_state):
 
 @NEEDS_NUMBA
 def test_uncacheable_location_compiles_without_cache(monkeypatch):
-    from smoothcli.backend import _numba
+    from smoothcli.backend import jit_numba
 
     calls = []
 
@@ -121,8 +121,8 @@ def test_uncacheable_location_compiles_without_cache(monkeypatch):
                 raise RuntimeError("cannot cache function 'csr_rows': no locator available for file")
             return lambda f: f
 
-    monkeypatch.setattr(_numba, "numba", FakeNumba)
-    func = _numba._jit()(formula)
+    monkeypatch.setattr(jit_numba, "numba", FakeNumba)
+    func = jit_numba.njit()(formula)
     assert func is formula and calls == [True, False]
 
 

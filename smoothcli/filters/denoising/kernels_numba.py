@@ -12,9 +12,10 @@ Scratch arrays (visit stamps, queues) are per block of rows, one block per threa
 """
 import types
 
-import numba
 import numpy as np
 from numba import prange
+
+from smoothcli.backend.jit_numba import njit
 
 
 def _compile(func):
@@ -22,16 +23,10 @@ def _compile(func):
     own name: numba's on-disk cache keys machine code by function name and signature, not by the
     ``parallel`` flag, so one name for both would load one variant's code for the other."""
 
-    def build(f, parallel):
-        try:
-            return numba.njit(cache=True, nogil=True, fastmath=False, parallel=parallel)(f)
-        except Exception:  # no writable cache location (read-only install): compile in each process
-            return numba.njit(cache=False, nogil=True, fastmath=False, parallel=parallel)(f)
-
     serial = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial",
                                 func.__defaults__, func.__closure__)
     serial.__qualname__ = func.__qualname__ + "_serial"
-    return build(func, True), build(serial, False)
+    return njit(func, parallel=True), njit(serial, parallel=False)
 
 
 def _blocks(n, nblocks):
@@ -40,7 +35,7 @@ def _blocks(n, nblocks):
 
 
 # ------------------------------------------------------------------------------ neighbourhoods
-@numba.njit(cache=True, nogil=True)
+@njit
 def _sort_row(a, lo, hi):
     """Sort ``a[lo:hi]`` in place: insertion sort for the short rows neighbourhoods have (numpy's
     sort costs more in its call than in its work there)."""
@@ -164,10 +159,10 @@ def _vertex_faces(cptr, cidx, vfptr, out):
             fill[v] += 1
 
 
-vertex_faces = numba.njit(cache=True, nogil=True)(_vertex_faces)
+vertex_faces = njit(_vertex_faces)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(inline="always")
 def _sides(cptr, cidx, g, a, b):
     """How many sides {a, b} face g has."""
     g0, g1 = cptr[g], cptr[g + 1]
@@ -295,7 +290,7 @@ def _unit(s0, s1, s2, out, f):
         out[f, 0] = out[f, 1] = out[f, 2] = 0.0
 
 
-_unit = numba.njit(cache=True, nogil=True, inline="always")(_unit)
+_unit = njit(_unit, inline="always")
 
 
 def _bilateral_pass(ptr, idx, spatial, N, inv2sr, out):
