@@ -273,16 +273,23 @@ def _smoothcli(*args):
     return subprocess.Popen([exe, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
-def test_a_worker_killed_mid_batch_loses_nothing(processes, tmp_path):
-    address, procs = processes
+def _batch_under_way(tmp_path, address, iterations):
+    """A Dask batch of 8 files started on ``address``, once its first output is written: (process,
+    source folder, output folder)."""
     src = make_folder(tmp_path / "in", n=8, subdivisions=4)
     out = tmp_path / "out"
-    p = _smoothcli("taubin", src, out, "-n", "150", "--executor", "dask", "--scheduler", address, "-q")
+    p = _smoothcli("taubin", src, out, "-n", iterations, "--executor", "dask", "--scheduler", address, "-q")
     deadline = time.monotonic() + 120
     while not (out.exists() and any(f.endswith(".ply") for _, _, fs in os.walk(out) for f in fs)):
         assert p.poll() is None, p.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.05)
+    return p, src, out
+
+
+def test_a_worker_killed_mid_batch_loses_nothing(processes, tmp_path):
+    address, procs = processes
+    p, src, out = _batch_under_way(tmp_path, address, 150)
     os.killpg(procs[1].pid, signal.SIGKILL)  # a worker, holding a task: the other one reruns it
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err.decode()
@@ -294,14 +301,7 @@ def test_a_worker_killed_mid_batch_loses_nothing(processes, tmp_path):
 
 def test_ctrl_c_cancels_the_batch_exit_130_and_no_temporary_file(processes, tmp_path):
     address, _ = processes
-    src = make_folder(tmp_path / "in", n=8, subdivisions=4)
-    out = tmp_path / "out"
-    p = _smoothcli("taubin", src, out, "-n", "400", "--executor", "dask", "--scheduler", address, "-q")
-    deadline = time.monotonic() + 120
-    while not (out.exists() and any(f.endswith(".ply") for _, _, fs in os.walk(out) for f in fs)):
-        assert p.poll() is None, p.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
+    p, _, out = _batch_under_way(tmp_path, address, 400)
     t0 = time.monotonic()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
