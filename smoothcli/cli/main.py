@@ -9,6 +9,7 @@ quick: the registry and the command modules import them inside their functions.
 # command-line process (a program importing this module keeps its own handling). Nothing is written
 # before a command runs, so exiting at once is safe; a command then gets Python's KeyboardInterrupt back
 # (see LazyGroup.get_command), which the batch engine and LazyGroup.invoke turn into exit 130.
+import gc
 import os
 import signal
 import sys
@@ -133,4 +134,9 @@ def cli():
 
 def main():
     _install_early_stop()
-    cli(prog_name="smoothcli")
+    try:
+        cli(prog_name="smoothcli")
+    finally:
+        # Everything is written and closed: spare the interpreter its last collection over every
+        # object the run made (numba's type registry alone makes it ~0.3 s at exit).
+        gc.freeze()

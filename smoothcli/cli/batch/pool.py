@@ -6,6 +6,7 @@ runs the kernel on one thread, so the bytes written do not depend on the number 
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -143,6 +144,7 @@ class ProcessPool:
         from multiprocessing.connection import wait
 
         job.preload()
+        gc.freeze()  # the workers share the parent's objects untouched: no collection copies their pages
         methods = mp.get_all_start_methods()
         ctx = mp.get_context("fork" if "fork" in methods else "spawn")  # fork: workers start in ~1 ms
 
