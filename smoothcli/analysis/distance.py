@@ -12,7 +12,10 @@ within a known radius of every point of its piece. Samples are grouped in bands 
 one scipy ``cKDTree`` per band. The k nearest samples of a query name candidate primitives, whose
 distances are computed exactly (the closest point by Voronoi region, Ericson 2005); a sample farther
 than ``best + r`` (``r`` its band's largest radius) cannot hide a nearer point, so the search of a band
-ends once its k-th sample is that far, k growing (x4, up to every sample) until it is.
+ends once its k-th sample is that far, k growing (x4, up to every sample) until it is. A small 3D
+mesh (:data:`BLOCKED_UP_TO`) where numba is loaded skips the trees: a compiled scan over its triangles
+in spatially sorted blocks and groups of blocks, each within a known radius of its centre, skips
+whatever cannot come nearer than the best so far and measures the rest (the same distances).
 """
 from __future__ import annotations
 
@@ -38,6 +41,12 @@ _MAX_PIECES = 4096  # most covering pieces of one primitive (a huge one then has
 _PARALLEL = 16_384  # queries from which the tree search uses every core
 _WIDE = 16.0  # a sliver's covering pieces are at most about this many times as long as it is wide
 _SLIVER = 1e-12  # Gram determinant at most this x g00 g11: the triangle is measured by its sides
+# A 3D triangle mesh of at most this many triangles, searched where numba is loaded, is scanned by a
+# compiled pruned search over blocks of its triangles (ShapeIndex._blocks) rather than KD-trees: at
+# this size the scan is as quick as the trees' queries, and it spares building them and importing
+# scipy.spatial (~0.3 s beyond what numba imports, much of what a batch of small pairs spends).
+BLOCKED_UP_TO = 4096
+_BLOCK = 8  # triangles per block of the blocked search, and blocks per group
 
 
 def _ratio(a, b):
@@ -49,6 +58,27 @@ def _ratio(a, b):
 
 def _dot(x, y):
     return np.einsum("...i,...i->...", x, y)
+
+
+# The corner mean and the side length of many small faces, as X.mean(axis=1) and np.linalg.norm(axis=1)
+# compute them (a sum in order over the short axis), bit for bit, without their per-call overhead:
+# they run on every face of every pair measured.
+
+
+def _corner_mean(X):
+    """``X.mean(axis=1)`` of (n, k, d) corners."""
+    s = X[:, 0].copy()
+    for j in range(1, X.shape[1]):
+        s += X[:, j]
+    return s / X.shape[1]
+
+
+def _length(x):
+    """``np.linalg.norm(x, axis=1)`` of (n, d) vectors."""
+    s = x[:, 0] * x[:, 0]
+    for j in range(1, x.shape[1]):
+        s += x[:, j] * x[:, j]
+    return np.sqrt(s)
 
 
 # --- exact distances to primitives ----------------------------------------------------------------
@@ -225,8 +255,6 @@ class ShapeIndex:
     """
 
     def __init__(self, V, cells=None):
-        from scipy.spatial import cKDTree
-
         V = _as_V(V)
         c = as_cells(cells, len(V))
         self.dim = V.shape[1]
@@ -267,11 +295,62 @@ class ShapeIndex:
                                 "dist2": _segment_group_dist2})
         # Primitives are numbered across groups: group j holds ids offsets[j] .. offsets[j + 1] - 1.
         self.offsets = np.cumsum([0] + [g["n"] for g in self.groups])
-        self.trees = self._covering_trees(V, cKDTree)
+        self._scan = self._blocked_search()
+        self.blocks = self._blocks() if self._scan is not None else None
+        if self.blocks is None:
+            from scipy.spatial import cKDTree
+
+            self.trees = self._covering_trees(V, cKDTree)
+        else:
+            self.trees = []
         for g in self.groups:  # from here on, one contiguous array per axis (see _triangle_dist2)
             for key in ("a", "e0", "e1", "normal"):
                 if key in g:
                     g[key] = tuple(np.ascontiguousarray(g[key][:, j]) for j in range(self.dim))
+
+    def _blocked_search(self):
+        """The compiled blocked search, when this shape takes it (see :data:`BLOCKED_UP_TO`), or None."""
+        if self.dim != 3 or len(self.groups) != 1 or self.groups[0]["kind"] != "triangle":
+            return None
+        if self.groups[0]["n"] > BLOCKED_UP_TO or self._kernel(self.groups[0]) is None:
+            return None
+        from smoothcli.analysis._distance_numba import nearest_blocked
+
+        return nearest_blocked
+
+    def _blocks(self):
+        """The triangles sorted along a Morton curve of their centroids, in blocks of :data:`_BLOCK`
+        and groups of :data:`_BLOCK` blocks: (group starts in blocks, block starts in members,
+        members, group centres and radii, block centres and radii, triangle centres and radii), every
+        point of a triangle, a block or a group within its radius of its centre."""
+        g = self.groups[0]
+        a, e0, e1 = g["a"], g["e0"], g["e1"]
+        tc = a + (e0 + e1) / 3.0
+        tr = np.sqrt(np.max(np.stack([_dot(x, x) for x in (a - tc, a + e0 - tc, a + e1 - tc)]), axis=0))
+        lo, span = tc.min(axis=0), np.ptp(tc, axis=0)
+        cell = np.minimum((tc - lo) * (1023.0 / np.where(span > 0, span, 1.0)), 1023.0).astype(np.uint64)
+        code = np.zeros(len(tc), dtype=np.uint64)
+        for j in range(3):  # interleave the 10 bits of each axis
+            x = cell[:, j]
+            x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
+            x = (x | (x << np.uint64(8))) & np.uint64(0x0300F00F)
+            x = (x | (x << np.uint64(4))) & np.uint64(0x030C30C3)
+            x = (x | (x << np.uint64(2))) & np.uint64(0x09249249)
+            code |= x << np.uint64(j)
+        members = np.argsort(code, kind="stable")
+        c, r = tc[members], tr[members]
+
+        def spheres(start):  # centre and radius of each run of sorted triangles from start[k]
+            count = np.diff(np.append(start, len(c)))
+            centre = np.add.reduceat(c, start, axis=0) / count[:, None]
+            off = c - np.repeat(centre, count, axis=0)
+            return np.ascontiguousarray(centre), np.maximum.reduceat(np.sqrt(_dot(off, off)) + r, start)
+
+        bstart = np.arange(0, len(c), _BLOCK)
+        sstart = np.arange(0, len(bstart), _BLOCK)
+        (bc, br), (sc, sr) = spheres(bstart), spheres(bstart[sstart])
+        return (np.append(sstart, len(bstart)), np.append(bstart, len(c)), members, sc, sr, bc, br,
+                np.ascontiguousarray(tc), tr)
 
     def _covering_trees(self, V, cKDTree):
         """One cKDTree per band of sample radii (factor 2 apart), largest first."""
@@ -395,6 +474,12 @@ class ShapeIndex:
             raise ParameterError(f"points are {P.shape[1]}D, the shape is {self.dim}D")
         best2 = np.full(len(P), np.inf)  # squared distances
         arg = np.zeros(len(P), dtype=np.int64)
+        if self.blocks is not None:
+            seed = np.full(len(P), -1, dtype=np.int64) if seed is None else np.asarray(seed, dtype=np.int64)
+            g = self.groups[0]
+            self._scan(np.ascontiguousarray(P), seed, *self.blocks, g["a"], g["e0"], g["e1"], g["g00"],
+                       g["g01"], g["g11"], g["normal"], best2, arg)
+            return np.sqrt(best2), arg
         if seed is not None:  # -1: no seed for that point
             seed = np.asarray(seed, dtype=np.int64)
             has = np.flatnonzero(seed >= 0)
@@ -491,10 +576,11 @@ class ShapeIndex:
         arg[rows[better]] = self.offsets[t["group"]] + prim[first[better]]
 
 
-def preload(triangles: int = 0) -> None:
+def preload(triangles: int = 0, largest: int | None = None) -> None:
     """Import what distance searches need (before forking workers: each then has it at no cost):
-    scipy's KD-tree, and the compiled refinement when a run measures at least
-    :data:`COMPILED_FROM` triangles in all (its import then pays for itself).
+    the compiled kernels when a run measures at least :data:`COMPILED_FROM` triangles in all (their
+    import then pays for itself), and scipy's KD-tree unless those kernels will search every shape
+    (the ``largest`` has at most :data:`BLOCKED_UP_TO` triangles; None: not known).
 
     Examples
     --------
@@ -502,13 +588,20 @@ def preload(triangles: int = 0) -> None:
     >>> "scipy.spatial" in sys.modules
     True
     """
-    import scipy.spatial  # noqa: F401
-
+    compiled = False
     if triangles >= COMPILED_FROM and policy.mode() != "scipy" and policy.numba_available():
         try:
             import smoothcli.analysis._distance_numba  # noqa: F401
+
+            # one search of a tetrahedron loads the kernels here, once, not in every forked worker
+            tet = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+            index = ShapeIndex(tet, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+            index.nearest(tet + 0.5, seed=np.array([0, 1, -1, 2]))
+            compiled = True
         except Exception:  # a broken numba install: the numpy form
             pass
+    if not (compiled and largest is not None and largest <= BLOCKED_UP_TO):
+        import scipy.spatial  # noqa: F401
 
 
 def distance_to_shape(points, V, cells=None) -> np.ndarray:
@@ -568,8 +661,11 @@ def _vertex_weights(V, c):
 def _longest_side(X):
     k = X.shape[1]
     if k == 2:
-        return np.linalg.norm(X[:, 1] - X[:, 0], axis=1)
-    return np.max(np.stack([np.linalg.norm(X[:, (j + 1) % k] - X[:, j], axis=1) for j in range(k)]), axis=0)
+        return _length(X[:, 1] - X[:, 0])
+    longest = _length(X[:, 1] - X[:, 0])
+    for j in range(1, k):
+        np.maximum(longest, _length(X[:, (j + 1) % k] - X[:, j]), out=longest)
+    return longest
 
 
 def _quadrature(V, c, samples):
@@ -582,7 +678,7 @@ def _quadrature(V, c, samples):
     T, S = V[tri], V[seg]
     if len(tri) + len(seg) == samples:  # one point each: no room to cut any face
         lengths = np.linalg.norm(S[:, 1] - S[:, 0], axis=1) if len(seg) else np.zeros(0)
-        return (np.concatenate([T.mean(axis=1), S.mean(axis=1)]),
+        return (np.concatenate([_corner_mean(T), _corner_mean(S)]),
                 np.concatenate([triangle_areas(V, tri), lengths]), True)
     lt, ls = _longest_side(T), _longest_side(S)
 
@@ -598,7 +694,7 @@ def _quadrature(V, c, samples):
     areas = triangle_areas(V, tri)
     lengths = np.linalg.norm(S[:, 1] - S[:, 0], axis=1) if len(seg) else np.zeros(0)
     if (st == 1).all() and (ss == 1).all():
-        pts = [T.mean(axis=1), S.mean(axis=1)]
+        pts = [_corner_mean(T), _corner_mean(S)]
         return np.concatenate(pts), np.concatenate([areas, lengths]), True
     pts, wts = [], []
     for s in np.unique(st):  # loop over distinct cut counts, not over faces
@@ -655,8 +751,10 @@ def _leaf_bounds(X, D, A, L, index, above, centre):
     """
     k = X.shape[1]
     dc, Rc = centre
-    C = X.mean(axis=1)
-    reach = np.sqrt(np.max(np.stack([_dot(X[:, j] - C, X[:, j] - C) for j in range(k)]), axis=0))
+    C = _corner_mean(X)
+    reach = _length(X[:, 0] - C)
+    for j in range(1, k):
+        np.maximum(reach, _length(X[:, j] - C), out=reach)
     ub = np.minimum(D.max(axis=1) + (1.0 / math.sqrt(3.0) if k == 3 else 0.5) * L, dc + reach)
     # the centroid's primitive first, for every leaf, then the corners' for those still above
     for Rs in ([Rc], [A[:, j] for j in range(k)]):
@@ -714,7 +812,7 @@ def _children(X, D, A, L, index, levels):
         L = np.tile(L / 2, len(kids))
     Xc = table[ci]
     new = table[t * k:]
-    dist, near = index.nearest(np.concatenate([new, Xc.mean(axis=1)]),
+    dist, near = index.nearest(np.concatenate([new, _corner_mean(Xc)]),
                                seed=np.concatenate([near_of[t * k:], near_of[ci[:, 0]]]))
     Dall = np.concatenate([D.ravel(), dist[:len(new)]])
     Aall = np.concatenate([A.ravel(), near[:len(new)]])
@@ -740,7 +838,7 @@ def _one_sided(V, c, index, samples, tol, refine=True, same=False):
     # shape's vertices, which are its farthest points.
     Q, W, one_each = _quadrature(V, c, max(samples // 8, len(tri) + len(seg), 1))
     if not one_each:  # the leaves' centroids are searched too
-        Q = np.concatenate([Q, V[tri].mean(axis=1), V[seg].mean(axis=1)])
+        Q = np.concatenate([Q, _corner_mean(V[tri]), _corner_mean(V[seg])])
     # The vertices first, then the other points, each seeded with a primitive near it (a search
     # bounded from the start visits fewer samples): a vertex with a face of the other shape that has
     # it too (same connectivity), a face's centroid with that face there, else its first corner's.

@@ -1,6 +1,10 @@
-"""The compiled candidate refinement of ShapeIndex (analysis/_distance_numba.py) against its numpy
-form: the same distances and the same nearest triangles, bit for bit, and both exact against brute
-force; and the rule that chooses between them."""
+"""The compiled kernels of ShapeIndex (analysis/_distance_numba.py) against the numpy form: the KD-tree
+search's compiled refinement gives the same distances and nearest triangles bit for bit, the blocked
+scan of small meshes the same distances (and the smallest id among nearest triangles), all exact
+against brute force; and the rules that choose between them."""
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from conftest import NEEDS_NUMBA, icosphere, noisy
@@ -37,7 +41,13 @@ def valence_fan():
 
 
 def index(V, F, compiled):
-    idx = D.ShapeIndex(V, F)
+    """A KD-tree index (no blocked scan) with the compiled refinement or the numpy one."""
+    saved, D.BLOCKED_UP_TO = D.BLOCKED_UP_TO, -1
+    try:
+        idx = D.ShapeIndex(V, F)
+    finally:
+        D.BLOCKED_UP_TO = saved
+    assert idx.blocks is None
     if compiled:
         from smoothcli.analysis._distance_numba import measure_triangles
 
@@ -60,6 +70,73 @@ def test_compiled_refinement_equals_numpy_bit_for_bit_and_brute_force(shape):
     assert np.max(np.abs(fast - want) / scale) < 1e-15
     # the nearest triangle named is one at the distance found
     assert np.array_equal(index(V, F, False).pair_distance(P, ids_fast), fast)
+
+
+def smallest_nearest_id(P, V, F):
+    """Brute force: per point, the least squared distance to any triangle (numpy form) and the
+    smallest id attaining it."""
+    idx = index(V, F, False)
+    d2 = np.stack([idx._pair_dist2(P, np.full(len(P), t)) for t in range(len(F))], axis=1)
+    low = d2.min(axis=1)
+    return low, np.argmax(d2 == low[:, None], axis=1)
+
+
+@NEEDS_NUMBA
+@pytest.mark.parametrize("shape", [soup, sphere])
+def test_the_blocked_scan_gives_the_kd_search_distances_and_the_smallest_nearest_id(shape):
+    V, F, P = shape()
+    import smoothcli.analysis._distance_numba  # noqa: F401  (numba loaded: small meshes take the scan)
+
+    scan = D.ShapeIndex(V, F)
+    if shape is soup:  # slivers are measured by their sides (segments): the trees search them
+        assert scan.blocks is None
+        return
+    assert scan.blocks is not None and scan.trees == []
+    d, ids = scan.nearest(P)
+    kd, _ = index(V, F, False).nearest(P)
+    assert np.array_equal(d, kd)
+    low, first = smallest_nearest_id(P, V, F)
+    assert np.array_equal(d, np.sqrt(low))
+    assert np.array_equal(ids, first)  # ties (a point on an edge, a vertex) go to the smallest id
+    # a seed (good, bad or none) changes neither the distance nor the id
+    rng = np.random.default_rng(1)
+    for seed in (rng.integers(0, len(F), len(P)), np.where(rng.uniform(size=len(P)) < 0.5, -1, ids)):
+        ds, ids_s = scan.nearest(P, seed=seed)
+        assert np.array_equal(ds, d) and np.array_equal(ids_s, ids)
+
+
+@NEEDS_NUMBA
+def test_the_blocked_scan_is_exact_on_its_own_vertices_edges_and_far_points():
+    V, F = icosphere(4)  # 5120 triangles: over the limit, so the limit is raised for this test
+    old, D.BLOCKED_UP_TO = D.BLOCKED_UP_TO, 10**6
+    try:
+        import smoothcli.analysis._distance_numba  # noqa: F401
+
+        scan = D.ShapeIndex(V, F)
+    finally:
+        D.BLOCKED_UP_TO = old
+    assert scan.blocks is not None
+    E = V[F[:, [0, 1]]].mean(axis=1)  # edge midpoints: at distance 0 of two triangles
+    P = np.concatenate([V, E, V * 3.0, V * 1e-3])
+    d, ids = scan.nearest(P)
+    kd, _ = index(V, F, True).nearest(P)
+    assert np.array_equal(d, kd)
+    assert np.all(d[:len(V) + len(E)] < 1e-15)
+    want = brute_ours(P, V, F)
+    assert np.max(np.abs(d - want)) < 1e-14
+
+
+def test_a_batch_of_small_meshes_imports_no_kd_tree():
+    code = ("import sys, numpy as np\n"
+            "from smoothcli.analysis import distance as D\n"
+            "from smoothcli.backend import policy\n"
+            "D.preload(10**6, largest=1000)\n"
+            "V = np.random.default_rng(0).normal(size=(300, 3)); F = np.arange(300).reshape(-1, 3)\n"
+            "D.ShapeIndex(V, F).distance(V + 0.1)\n"
+            "print(policy.numba_available() and policy.mode() != 'scipy', 'scipy.spatial' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    compiled, spatial = (x == "True" for x in out)
+    assert spatial is (not compiled)  # with numba: the blocked scan, and no scipy.spatial; without, the trees
 
 
 @NEEDS_NUMBA

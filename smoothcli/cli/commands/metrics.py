@@ -582,7 +582,7 @@ class _MeasureJob:
             faces = self.reference(self.jobs[0][0]).n_faces
         except Exception:
             faces = 0  # its pair reports the problem
-        preload(faces * len(self.jobs))
+        preload(faces * len(self.jobs), largest=faces)  # a bigger shape imports the tree where it is measured
 
     def _read(self, path):
         from smoothcli.io import read_shape
