@@ -592,9 +592,9 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
     Vr, Vc = _as_V(reference.vertices), _as_V(candidate.vertices)
     if Vr.shape[1] != Vc.shape[1]:
         raise ParameterError(f"the candidate is {Vc.shape[1]}D and the reference {Vr.shape[1]}D")
-    cr = as_cells(reference.cells(), len(Vr))
+    cr = reference.connectivity()
     # a smoothing's output keeps its source's connectivity: its edges and closedness are found once
-    cc = cr if len(Vr) == len(Vc) and _same_connectivity(reference, candidate) else as_cells(candidate.cells(), len(Vc))
+    cc = cr if len(Vr) == len(Vc) and _same_connectivity(reference, candidate) else candidate.connectivity()
     s = unit_scale(Vr if len(Vr) else Vc)
     R, C = Vr / s, Vc / s
     out = {}

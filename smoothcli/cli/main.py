@@ -9,9 +9,11 @@ quick: the registry and the command modules import them inside their functions.
 # command-line process (a program importing this module keeps its own handling). Nothing is written
 # before a command runs, so exiting at once is safe; a command then gets Python's KeyboardInterrupt back
 # (see LazyGroup.get_command), which the batch engine and LazyGroup.invoke turn into exit 130.
-import gc
+try:  # the C module under ``signal``, loaded at start-up: ``import signal`` would import enum,
+    import _signal  # functools and collections first, ~10 ms in which Ctrl-C gave a traceback
+except ImportError:  # an interpreter without it
+    import signal as _signal
 import os
-import signal
 import sys
 
 
@@ -26,8 +28,8 @@ def _stop_at_once(signum, frame):
 def _install_early_stop() -> None:
     """Exit 130 at once on SIGINT, unless SIGINT is ignored (a background job) or handled already."""
     try:
-        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            signal.signal(signal.SIGINT, _stop_at_once)
+        if _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+            _signal.signal(_signal.SIGINT, _stop_at_once)
     except ValueError:  # not the main thread
         pass
 
@@ -40,7 +42,9 @@ def _command_line_process() -> bool:
 if _command_line_process():
     _install_early_stop()
 
+import gc  # noqa: E402
 import importlib  # noqa: E402
+import signal  # noqa: E402
 
 import click  # noqa: E402
 

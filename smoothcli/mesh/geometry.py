@@ -257,6 +257,9 @@ def unit_rows(N) -> np.ndarray:
     N = np.array(N, dtype=np.float64)
     length = np.sqrt((N * N).sum(axis=1))
     ok = length > 0
+    if ok.all():  # the usual case, without the masked copies
+        N /= length[:, None]
+        return N
     N[ok] /= length[ok, None]
     N[~ok] = 0.0
     return N

@@ -68,6 +68,8 @@ class Shape:
     lines: list = field(default_factory=list)
     vertex_data: dict = field(default_factory=dict)
     record: FileRecord | None = None
+    # (faces, lines, n, Cells) of connectivity(): one list shared with the with_vertices copies
+    _connectivity: list = field(default_factory=list, repr=False)
 
     @property
     def n_faces(self) -> int:
@@ -97,6 +99,26 @@ class Shape:
         if not self.n_faces:
             return segs
         return list(self.faces) + list(segs)
+
+    def connectivity(self):
+        """:meth:`cells` as checked :class:`~smoothcli.mesh.cells.Cells`, built once and shared with the
+        copies :meth:`with_vertices` makes: a filter run and the metrics of its output then find its
+        edges, closedness and triangles once (rebuilt if ``faces`` or ``lines`` is replaced).
+
+        Examples
+        --------
+        >>> s = Shape(np.zeros((3, 3)), np.array([[0, 1, 2]]))
+        >>> s.connectivity() is s.with_vertices(np.ones((3, 3))).connectivity()
+        True
+        """
+        from smoothcli.mesh.cells import as_cells
+
+        for faces, lines, n, cells in self._connectivity:
+            if faces is self.faces and lines is self.lines and n == len(self.vertices):
+                return cells
+        cells = as_cells(self.cells(), len(self.vertices))
+        self._connectivity[:] = [(self.faces, self.lines, len(self.vertices), cells)]
+        return cells
 
     def with_vertices(self, vertices) -> "Shape":
         """A new shape with the same connectivity, properties and format, and other positions."""

@@ -67,7 +67,7 @@ def smooth_shape(shape, filter, callback=None, **params):
         params["pinned"] = np.asarray(params["pinned"], dtype=np.int64)
     # a ParameterError left (the options were checked before any file) is this file's: the batch makes it
     # exit 2 for a single file, and 1 for a file among several
-    V = get(filter).run(shape.vertices, shape.cells(), callback=callback, **params)
+    V = get(filter).run(shape.vertices, shape.connectivity(), callback=callback, **params)
     return shape.with_vertices(V)
 
 
