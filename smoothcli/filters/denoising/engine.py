@@ -600,9 +600,10 @@ def _faces_of(topo):
     return [topo.corners[a:b] for a, b in zip(topo.corner_ptr[:-1], topo.corner_ptr[1:], strict=True)]
 
 
-def face_normals_areas(V, topo: FaceTopology, faces=None):
+def face_normals_areas(V, topo: FaceTopology, faces=None, backend=None):
     """Unit normals (zero for zero-area faces) and areas of the faces, from their area vectors
-    (:func:`smoothcli.mesh.geometry.face_area_vectors`: polygons by their fan triangles).
+    (:func:`smoothcli.mesh.geometry.face_area_vectors`: polygons by their fan triangles); compiled
+    when ``backend`` (a chosen back end) has the kernels.
 
     Examples
     --------
@@ -611,6 +612,11 @@ def face_normals_areas(V, topo: FaceTopology, faces=None):
     >>> N.tolist(), A.tolist()
     ([[0.0, 0.0, 1.0]], [2.0])
     """
+    if isinstance(backend, _Backend) and backend.module is not None:
+        N, A = np.empty((topo.n_faces, 3)), np.empty(topo.n_faces)
+        backend.kernel("face_normals_areas")(topo.corner_ptr, topo.corners,
+                                             np.ascontiguousarray(V, dtype=np.float64), N, A)
+        return N, A
     av = face_area_vectors(V, _faces_of(topo) if faces is None else faces)
     length = np.sqrt(np.einsum("ij,ij->i", av, av))
     N = np.zeros_like(av)
@@ -619,7 +625,7 @@ def face_normals_areas(V, topo: FaceTopology, faces=None):
     return N, 0.5 * length
 
 
-def mean_adjacent_distance(centroids, topo: FaceTopology) -> float:
+def mean_adjacent_distance(centroids, topo: FaceTopology, backend=None) -> float:
     """Mean distance between the centroids of faces that share a side: the length unit of
     ``sigma_s`` and ``radius``; 0 when no faces share a side (a triangle soup, whose normals the
     filters then leave as they are).
@@ -632,6 +638,10 @@ def mean_adjacent_distance(centroids, topo: FaceTopology) -> float:
     True
     """
     C = np.asarray(centroids, dtype=np.float64)
+    if len(topo.pairs) and isinstance(backend, _Backend) and backend.module is not None:
+        d = np.empty(len(topo.pairs))
+        backend.kernel("pair_distances")(topo.pairs, np.ascontiguousarray(C), d)
+        return float(d.mean())
     if len(topo.pairs):
         d = C[topo.pairs[:, 0]] - C[topo.pairs[:, 1]]
         return float(np.sqrt(np.einsum("ij,ij->i", d, d)).mean())
@@ -657,7 +667,7 @@ def _row_sums(ptr, w, X, idx):
 # The normal filters
 
 
-def bilateral_spatial_weights(centroids, areas, rings, sigma_s):
+def bilateral_spatial_weights(centroids, areas, rings, sigma_s, backend=None):
     """Per entry of ``rings``: ``A_j exp(-|c_i - c_j|^2 / (2 sigma_s^2))`` (``sigma_s`` a length).
 
     Examples
@@ -668,6 +678,12 @@ def bilateral_spatial_weights(centroids, areas, rings, sigma_s):
     True
     """
     ptr, idx = rings
+    if isinstance(backend, _Backend) and backend.module is not None:
+        out = np.empty(len(idx))
+        backend.kernel("spatial_weights")(ptr, idx, np.ascontiguousarray(centroids, dtype=np.float64),
+                                          np.ascontiguousarray(areas, dtype=np.float64),
+                                          2.0 * sigma_s * sigma_s, out)
+        return out
     rows = _csr_rows(ptr)
     d = centroids[rows] - centroids[idx]
     return areas[idx] * np.exp(-np.einsum("ij,ij->i", d, d) / (2.0 * sigma_s * sigma_s))
@@ -1070,7 +1086,7 @@ class _Setup:
             rings = ring_neighbourhoods(topo, include_self=False, backend=be)
             self.patches = ring_neighbourhoods(topo, include_self=True, backend=be)
             self.inner = patch_inner_edges(topo, self.patches, backend=be)
-            self.near = radius_neighbourhoods(topo, C, p["radius"] * mean_adjacent_distance(C, topo), rings=rings,
+            self.near = radius_neighbourhoods(topo, C, p["radius"] * mean_adjacent_distance(C, topo, be), rings=rings,
                                               backend=be)
             sizes = np.diff(self.patches[0])
             small = int((sizes * (sizes - 1) // 2).sum()) <= 4_000_000
@@ -1090,21 +1106,21 @@ def _trace(method, Y, topo, setup, p, moving, be, counts):
         X = Y
         for it in range(1, counts[-1] + 1):
             C = face_centroids(X, topo, backend=be)
-            N, A = face_normals_areas(X, topo, setup.faces)
+            N, A = face_normals_areas(X, topo, setup.faces, backend=be)
             G = guidance_normals(N, A, setup.patches, setup.inner, topo.pairs, backend=be,
                                  patch_pairs=setup.patch_pairs)
-            sigma_s = p["sigma_s"] * mean_adjacent_distance(C, topo)
+            sigma_s = p["sigma_s"] * mean_adjacent_distance(C, topo, be)
             if sigma_s > 0:
                 N = joint_bilateral_normals(N, C, A, G, setup.near, sigma_s, p["sigma_r"], backend=be)
             X = vertex_update(X, topo, N, vit, moving, backend=be)
             if it in counts:
                 yield it, X
         return
-    N, A = face_normals_areas(Y, topo, setup.faces)
+    N, A = face_normals_areas(Y, topo, setup.faces, backend=be)
     if method == "bilateral":
         C = face_centroids(Y, topo, backend=be)
-        sigma_s = p["sigma_s"] * mean_adjacent_distance(C, topo)
-        spatial = bilateral_spatial_weights(C, A, setup.rings, sigma_s) if sigma_s > 0 else None
+        sigma_s = p["sigma_s"] * mean_adjacent_distance(C, topo, be)
+        spatial = bilateral_spatial_weights(C, A, setup.rings, sigma_s, backend=be) if sigma_s > 0 else None
     done = 0
     for k in counts:
         if method == "sun":

@@ -239,6 +239,54 @@ def _face_centroids(cptr, cidx, X, C):
 face_centroids, face_centroids_serial = _compile(_face_centroids)
 
 
+def _face_normals_areas(cptr, cidx, X, N, A):
+    """Unit normal (zero for zero area) and area of each face from its area vector, the sum of its
+    fan triangles' cross products (the numpy form's formula, operation for operation)."""
+    for f in prange(len(cptr) - 1):
+        a, b = cptr[f], cptr[f + 1]
+        o = cidx[a]
+        s0 = s1 = s2 = 0.0
+        for c in range(a + 1, b - 1):
+            p, q = cidx[c], cidx[c + 1]
+            u0, u1, u2 = X[p, 0] - X[o, 0], X[p, 1] - X[o, 1], X[p, 2] - X[o, 2]
+            v0, v1, v2 = X[q, 0] - X[o, 0], X[q, 1] - X[o, 1], X[q, 2] - X[o, 2]
+            s0 += u1 * v2 - u2 * v1
+            s1 += u2 * v0 - u0 * v2
+            s2 += u0 * v1 - u1 * v0
+        L = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        A[f] = 0.5 * L
+        if L > 0:
+            N[f, 0], N[f, 1], N[f, 2] = s0 / L, s1 / L, s2 / L
+        else:
+            N[f, 0] = N[f, 1] = N[f, 2] = 0.0
+
+
+face_normals_areas, face_normals_areas_serial = _compile(_face_normals_areas)
+
+
+def _pair_distances(pairs, C, out):
+    """``|C[i] - C[j]|`` for each pair (i, j)."""
+    for t in prange(len(pairs)):
+        i, j = pairs[t, 0], pairs[t, 1]
+        d0, d1, d2 = C[i, 0] - C[j, 0], C[i, 1] - C[j, 1], C[i, 2] - C[j, 2]
+        out[t] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+
+
+pair_distances, pair_distances_serial = _compile(_pair_distances)
+
+
+def _spatial_weights(ptr, idx, C, areas, two_s2, out):
+    """Per row entry (face f, neighbour j): ``areas[j] exp(-|C[f] - C[j]|^2 / two_s2)``."""
+    for f in prange(len(ptr) - 1):
+        for t in range(ptr[f], ptr[f + 1]):
+            j = idx[t]
+            d0, d1, d2 = C[f, 0] - C[j, 0], C[f, 1] - C[j, 1], C[f, 2] - C[j, 2]
+            out[t] = areas[j] * np.exp(-(d0 * d0 + d1 * d1 + d2 * d2) / two_s2)
+
+
+spatial_weights, spatial_weights_serial = _compile(_spatial_weights)
+
+
 
 
 def _vertex_iterations(cptr, cidx, vfptr, vfidx, N, move, iterations, X, Y, plane):
