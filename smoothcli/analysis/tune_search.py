@@ -102,6 +102,7 @@ class Problem:
         self.first_ranges = [list(r) for r in self.ranges]
         self.n_max = n_max if self.chained else None
         self.first_n_max = self.n_max
+        self.axes_searched_at = self.n_max  # the N range the other axes were last searched widely for
         self.n_limit = n_limit
         self.cache: dict = {}
         self.params_of: dict = {}  # key -> searched parameters (with the values they derive)
@@ -584,7 +585,7 @@ def refine(problem, start, step):
         lo, hi = max(0.0, x0 - step[0]), min(1.0, x0 + step[0])
         if hi > lo:
             minimize_scalar(lambda x: problem.value((x,)), bounds=(lo, hi), method="bounded",
-                            options={"xatol": 1e-5, "maxiter": max(1, problem.left)})
+                            options={"xatol": 2e-3, "maxiter": max(1, problem.left)})
         return
     x0 = np.array(start, dtype=float)
     simplex = [x0]
@@ -634,8 +635,8 @@ def _explore(problem, rng):
 def widen_and_polish(problem, selection_of):
     """Widen the ends the chosen setting lies on, search there, then polish the best point. A chained
     N widened costs one run (N is exact for each setting): the axes are searched again once N is no
-    longer at its edge, rather than after each doubling."""
-    n_moved = False
+    longer at its edge, rather than after each doubling (and in a later call, the leading filter's,
+    when the widening used up an earlier share: a windowed sinc's best pass band falls as N grows)."""
     for _ in range(WIDEN_ROUNDS):
         sel = selection_of([problem])
         _, pr, k, n = sel.pick()
@@ -645,18 +646,21 @@ def widen_and_polish(problem, selection_of):
         moved = [e for e in problem.edges(p, problem.n_of(p, r, n), sel.least_n(r)) if not e["true_bound"]
                  and problem.widen(e)]
         if not moved:
+            if problem.dims and problem.chained and problem.n_max > problem.axes_searched_at and problem.left > 0:
+                # the other axes' optimum moves with N: searched again (noted once done: a search the
+                # share cut short is made again in the next call), and it may lie on an edge again
+                refine(problem, best_point(problem), np.full(problem.dims, 0.25))
+                problem.axes_searched_at = problem.n_max
+                continue
             break
         problem.run({a.name: p[a.name] for a in problem.axes})  # the chained run again, to the new N
         axes = [e for e in moved if e["axis"] != "N"]
-        n_moved = n_moved or len(axes) < len(moved)
         if problem.dims and axes:
             u = np.array(problem.from_params(p))
             for e in axes:  # the point just beyond the old end, then a local search around both
                 u[e["axis"]] = 0.0 if e["side"] == "low" else 1.0
             problem.value(tuple(u))
             refine(problem, tuple(u), np.full(problem.dims, 0.25))
-    if problem.dims and n_moved and problem.left > 0:  # the other axes' optimum moves with N
-        refine(problem, best_point(problem), np.full(problem.dims, 0.25))
     if problem.dims and problem.left > 0:
         refine(problem, best_point(problem), np.full(problem.dims, 0.05))
 

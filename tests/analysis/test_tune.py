@@ -335,6 +335,36 @@ def test_sinc_measures_every_n_in_one_run_and_its_flat_valley_ends_inside_the_se
     assert any("cheapest setting within 1%" in t for t in r.notes)
 
 
+def test_after_n_is_widened_the_other_axes_are_searched_widely_even_in_a_later_call(torus_pair, monkeypatch):
+    # a windowed sinc's best pass band falls as N grows: once N has been widened, the pass band is searched
+    # again over a wide bracket, also when the share of the call that widened N ran out first and the
+    # search goes on in the leading filter's call (a blind torus search stopped at twice the best pass band)
+    from smoothcli.analysis import tune_search as TS
+    from smoothcli.analysis.tune import Selection
+
+    C, N, F = torus_pair
+    data = Data(N, as_cells(F, len(N)), RMS(C), None)
+    pr = Problem(filters.get("sinc"), {"window": "nuttall"}, data, Budget(100, None), 20, 160)
+    steps = []
+    real = TS.refine
+    monkeypatch.setattr(TS, "refine", lambda problem, start, step: steps.append(float(step[0])) or real(
+        problem, start, step))
+
+    def selection_of(prs):
+        return Selection(prs, 1.0, data.criterion)
+
+    pr.share = 3
+    pr.run({"pass_band": 0.1})  # a grid point: its best N is the largest, 20
+    with pytest.raises(TS.ShareSpent):
+        TS.widen_and_polish(pr, selection_of)  # N widened, then the share runs out
+    assert pr.n_max > 20
+    first = len(steps)
+    pr.share = pr.used + 12  # the leading filter's call
+    TS.widen_and_polish(pr, selection_of)
+    assert 0.25 in steps[first:]  # the wide search of the pass band for the new N (then the polish, 0.05)
+    assert pr.axes_searched_at == pr.n_max
+
+
 def test_sinc_still_gaining_at_a_given_maximum_is_at_the_edge(torus_pair):
     C, N, F = torus_pair
     spec = filters.get("sinc")
