@@ -430,6 +430,20 @@ def test_building_blocks_agree_between_back_ends():
     J = D.joint_bilateral_normals(N, C, A, G, near, 0.1, 0.35, backend=bp)
     assert np.abs(J - D.joint_bilateral_normals(N, C, A, G, near, 0.1, 0.35, backend=bn)).max() < 1e-12
     assert np.abs(D.vertex_update(Vn, tp, J, 7, backend=bp) - D.vertex_update(Vn, tp, J, 7, backend=bn)).max() < 1e-12
+    # the per-iteration geometry: normals and areas (a quad mesh too: its faces' fan triangles), the
+    # adjacent-centroid distance, the bilateral spatial weights
+    Nn, An = D.face_normals_areas(Vn, tn, backend=bn)
+    assert np.abs(Nn - N).max() < 1e-14 and np.abs(An - A).max() < 1e-14 * A.max()
+    G2, Q = grid(6, quads=True)
+    tq = D.face_topology(Q, len(G2), backend=bn)
+    Gz = G2 + np.random.default_rng(3).normal(0, 0.05, G2.shape)
+    for a, b in zip(D.face_normals_areas(Gz, tq, backend=bn), D.face_normals_areas(Gz, tq), strict=True):
+        assert np.abs(a - b).max() < 1e-14
+    h = D.mean_adjacent_distance(C, tp)
+    assert D.mean_adjacent_distance(C, tn, bn) == pytest.approx(h, rel=1e-14) and h > 0
+    R = D.ring_neighbourhoods(tp, include_self=False)
+    W = D.bilateral_spatial_weights(C, A, R, 0.7 * h)
+    assert np.abs(D.bilateral_spatial_weights(C, A, R, 0.7 * h, backend=bn) - W).max() < 1e-14 * W.max()
 
 
 def test_small_meshes_never_load_numba(monkeypatch):
