@@ -234,6 +234,14 @@ def _segment_pieces(A, B, owner, limit):
 # --- the index ------------------------------------------------------------------------------------
 
 
+def _triangle_spheres(a, e0, e1):
+    """Each triangle's centroid and the largest distance from it to a corner: the whole triangle
+    lies within that radius of it."""
+    centre = a + (e0 + e1) / 3.0
+    radius = np.sqrt(np.max(np.stack([_dot(x, x) for x in (a - centre, a + e0 - centre, a + e1 - centre)]), axis=0))
+    return centre, radius
+
+
 class ShapeIndex:
     """Exact nearest-distance queries to a shape: its triangles and segments, else its points.
 
@@ -324,9 +332,7 @@ class ShapeIndex:
         members, group centres and radii, block centres and radii, triangle centres and radii), every
         point of a triangle, a block or a group within its radius of its centre."""
         g = self.groups[0]
-        a, e0, e1 = g["a"], g["e0"], g["e1"]
-        tc = a + (e0 + e1) / 3.0
-        tr = np.sqrt(np.max(np.stack([_dot(x, x) for x in (a - tc, a + e0 - tc, a + e1 - tc)]), axis=0))
+        tc, tr = _triangle_spheres(g["a"], g["e0"], g["e1"])
         lo, span = tc.min(axis=0), np.ptp(tc, axis=0)
         cell = np.minimum((tc - lo) * (1023.0 / np.where(span > 0, span, 1.0)), 1023.0).astype(np.uint64)
         code = np.zeros(len(tc), dtype=np.uint64)
@@ -358,10 +364,7 @@ class ShapeIndex:
         for gi, g in enumerate(self.groups):
             a, e0 = g["a"], g["e0"]
             if g["kind"] == "triangle":
-                e1 = g["e1"]
-                centre = a + (e0 + e1) / 3.0
-                radius = np.sqrt(np.max(np.stack([_dot(x, x) for x in
-                                                  (a - centre, a + e0 - centre, a + e1 - centre)]), axis=0))
+                centre, radius = _triangle_spheres(a, e0, g["e1"])
             else:
                 centre, radius = a + e0 / 2.0, np.sqrt(_dot(e0, e0)) / 2.0
             parts.append((gi, centre, radius))

@@ -423,6 +423,12 @@ def _build_rows(backend, kernel, n_rows, *args, boundary=None):
     return ptr, idx
 
 
+def _chosen_kernel(backend, name):
+    """The compiled ``name`` of a back end already chosen (a :class:`_Backend`), else None: the
+    per-iteration geometry never loads numba on its own."""
+    return backend.kernel(name) if isinstance(backend, _Backend) else None
+
+
 def _backend_for(backend, n_faces):
     if isinstance(backend, _Backend):
         return backend
@@ -612,10 +618,10 @@ def face_normals_areas(V, topo: FaceTopology, faces=None, backend=None):
     >>> N.tolist(), A.tolist()
     ([[0.0, 0.0, 1.0]], [2.0])
     """
-    if isinstance(backend, _Backend) and backend.module is not None:
+    k = _chosen_kernel(backend, "face_normals_areas")
+    if k is not None:
         N, A = np.empty((topo.n_faces, 3)), np.empty(topo.n_faces)
-        backend.kernel("face_normals_areas")(topo.corner_ptr, topo.corners,
-                                             np.ascontiguousarray(V, dtype=np.float64), N, A)
+        k(topo.corner_ptr, topo.corners, np.ascontiguousarray(V, dtype=np.float64), N, A)
         return N, A
     av = face_area_vectors(V, _faces_of(topo) if faces is None else faces)
     length = np.sqrt(np.einsum("ij,ij->i", av, av))
@@ -638,9 +644,10 @@ def mean_adjacent_distance(centroids, topo: FaceTopology, backend=None) -> float
     True
     """
     C = np.asarray(centroids, dtype=np.float64)
-    if len(topo.pairs) and isinstance(backend, _Backend) and backend.module is not None:
+    k = _chosen_kernel(backend, "pair_distances")
+    if len(topo.pairs) and k is not None:
         d = np.empty(len(topo.pairs))
-        backend.kernel("pair_distances")(topo.pairs, np.ascontiguousarray(C), d)
+        k(topo.pairs, np.ascontiguousarray(C), d)
         return float(d.mean())
     if len(topo.pairs):
         d = C[topo.pairs[:, 0]] - C[topo.pairs[:, 1]]
@@ -678,11 +685,11 @@ def bilateral_spatial_weights(centroids, areas, rings, sigma_s, backend=None):
     True
     """
     ptr, idx = rings
-    if isinstance(backend, _Backend) and backend.module is not None:
+    k = _chosen_kernel(backend, "spatial_weights")
+    if k is not None:
         out = np.empty(len(idx))
-        backend.kernel("spatial_weights")(ptr, idx, np.ascontiguousarray(centroids, dtype=np.float64),
-                                          np.ascontiguousarray(areas, dtype=np.float64),
-                                          2.0 * sigma_s * sigma_s, out)
+        k(ptr, idx, np.ascontiguousarray(centroids, dtype=np.float64), np.ascontiguousarray(areas, dtype=np.float64),
+          2.0 * sigma_s * sigma_s, out)
         return out
     rows = _csr_rows(ptr)
     d = centroids[rows] - centroids[idx]
