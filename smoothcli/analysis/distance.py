@@ -475,6 +475,8 @@ class ShapeIndex:
         P = _as_V(P)
         if P.shape[1] != self.dim:
             raise ParameterError(f"points are {P.shape[1]}D, the shape is {self.dim}D")
+        if not np.isfinite(P).all():  # no search has a nearest primitive for them
+            raise ParameterError("points with NaN or infinite coordinates have no distance to a shape")
         best2 = np.full(len(P), np.inf)  # squared distances
         arg = np.zeros(len(P), dtype=np.int64)
         if self.blocks is not None:

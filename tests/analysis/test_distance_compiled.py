@@ -126,6 +126,22 @@ def test_the_blocked_scan_is_exact_on_its_own_vertices_edges_and_far_points():
     assert np.max(np.abs(d - want)) < 1e-14
 
 
+@pytest.mark.parametrize("blocked", [pytest.param(True, marks=NEEDS_NUMBA), False])
+def test_points_that_are_not_finite_are_refused_by_either_search(blocked, monkeypatch):
+    from smoothcli.errors import ParameterError
+
+    V, F = icosphere(1)
+    if blocked:
+        import smoothcli.analysis._distance_numba  # noqa: F401  (numba loaded: the blocked scan)
+    else:
+        monkeypatch.setattr(D, "BLOCKED_UP_TO", -1)
+    idx = D.ShapeIndex(V, F)
+    assert (idx.blocks is not None) is blocked
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ParameterError, match="NaN or infinite"):
+            idx.nearest(np.array([[0.0, 0, 0], [bad, 0, 0]]))
+
+
 def test_a_batch_of_small_meshes_imports_no_kd_tree():
     code = ("import sys, numpy as np\n"
             "from smoothcli.analysis import distance as D\n"
