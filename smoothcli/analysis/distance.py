@@ -598,10 +598,12 @@ def preload(triangles: int = 0, largest: int | None = None) -> None:
         try:
             import smoothcli.analysis._distance_numba  # noqa: F401
 
-            # one search of a tetrahedron loads the kernels here, once, not in every forked worker
+            # a search and a pair distance on a tetrahedron load both kernels here, once, not in
+            # every forked worker
             tet = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
             index = ShapeIndex(tet, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
             index.nearest(tet + 0.5, seed=np.array([0, 1, -1, 2]))
+            index.pair_distance(tet, np.arange(4))
             compiled = True
         except Exception:  # a broken numba install: the numpy form
             pass

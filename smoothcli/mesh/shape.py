@@ -69,7 +69,7 @@ class Shape:
     vertex_data: dict = field(default_factory=dict)
     record: FileRecord | None = None
     # (faces, lines, n, Cells) of connectivity(): one list shared with the with_vertices copies
-    _connectivity: list = field(default_factory=list, repr=False)
+    _connectivity: list = field(default_factory=list, init=False, repr=False)
 
     @property
     def n_faces(self) -> int:
@@ -125,4 +125,6 @@ class Shape:
         vertices = np.asarray(vertices, dtype=np.float64)
         if vertices.shape != self.vertices.shape:
             raise ValueError(f"vertices of shape {vertices.shape} do not match {self.vertices.shape}")
-        return replace(self, vertices=vertices)
+        out = replace(self, vertices=vertices)
+        out._connectivity = self._connectivity  # the same connectivity: its Cells is shared
+        return out

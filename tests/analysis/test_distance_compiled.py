@@ -106,15 +106,13 @@ def test_the_blocked_scan_gives_the_kd_search_distances_and_the_smallest_nearest
 
 
 @NEEDS_NUMBA
-def test_the_blocked_scan_is_exact_on_its_own_vertices_edges_and_far_points():
-    V, F = icosphere(4)  # 5120 triangles: over the limit, so the limit is raised for this test
-    old, D.BLOCKED_UP_TO = D.BLOCKED_UP_TO, 10**6
-    try:
-        import smoothcli.analysis._distance_numba  # noqa: F401
+def test_the_blocked_scan_is_exact_on_its_own_vertices_edges_and_far_points(monkeypatch):
+    import smoothcli.analysis._distance_numba  # noqa: F401
 
-        scan = D.ShapeIndex(V, F)
-    finally:
-        D.BLOCKED_UP_TO = old
+    V, F = icosphere(4)  # 5120 triangles: over the limit, so the limit is raised for this test
+    monkeypatch.setattr(D, "BLOCKED_UP_TO", 10**6)
+    scan = D.ShapeIndex(V, F)
+    monkeypatch.undo()
     assert scan.blocks is not None
     E = V[F[:, [0, 1]]].mean(axis=1)  # edge midpoints: at distance 0 of two triangles
     P = np.concatenate([V, E, V * 3.0, V * 1e-3])
