@@ -14,8 +14,10 @@ distances are computed exactly (the closest point by Voronoi region, Ericson 200
 than ``best + r`` (``r`` its band's largest radius) cannot hide a nearer point, so the search of a band
 ends once its k-th sample is that far, k growing (x4, up to every sample) until it is. A small 3D
 mesh (:data:`BLOCKED_UP_TO`) where numba is loaded skips the trees: a compiled scan over its triangles
-in spatially sorted blocks and groups of blocks, each within a known radius of its centre, skips
-whatever cannot come nearer than the best so far and measures the rest (the same distances).
+in spatially sorted blocks and groups of blocks, each in a known box (each triangle within a known
+radius of its centroid), skips whatever cannot come nearer than the best so far and measures the rest
+(the same distances). The branch and bound's per-triangle bounds (:func:`_leaf_bounds`) are compiled
+there too, operation for operation.
 """
 from __future__ import annotations
 
@@ -238,8 +240,10 @@ def _triangle_spheres(a, e0, e1):
     """Each triangle's centroid and the largest distance from it to a corner: the whole triangle
     lies within that radius of it."""
     centre = a + (e0 + e1) / 3.0
-    radius = np.sqrt(np.max(np.stack([_dot(x, x) for x in (a - centre, a + e0 - centre, a + e1 - centre)]), axis=0))
-    return centre, radius
+    radius = _dot(a - centre, a - centre)
+    for x in (a + e0 - centre, a + e1 - centre):
+        np.maximum(radius, _dot(x, x), out=radius)
+    return centre, np.sqrt(radius)
 
 
 class ShapeIndex:
@@ -292,7 +296,10 @@ class ShapeIndex:
                      "g00": g00, "g01": g01, "g11": g11, "dist2": _triangle_dist2}
             group["plane"] = self.dim in (2, 3)
             if self.dim == 3:
-                nrm = np.cross(e0, e1)
+                nrm = np.empty_like(e0)  # np.cross's products and differences, without its overhead
+                for j in range(3):  # (C order: einsum's sums, as in _dot, follow the memory layout)
+                    u, v = (j + 1) % 3, (j + 2) % 3
+                    nrm[:, j] = e0[:, u] * e1[:, v] - e0[:, v] * e1[:, u]
                 group["normal"] = nrm / np.sqrt(_dot(nrm, nrm))[:, None]
             self.groups.append(group)
         if len(seg):
@@ -327,36 +334,12 @@ class ShapeIndex:
         return nearest_blocked
 
     def _blocks(self):
-        """The triangles sorted along a Morton curve of their centroids, in blocks of :data:`_BLOCK`
-        and groups of :data:`_BLOCK` blocks: (group starts in blocks, block starts in members,
-        members, group centres and radii, block centres and radii, triangle centres and radii), every
-        point of a triangle, a block or a group within its radius of its centre."""
+        """The hierarchy the compiled blocked scan reads (``_distance_numba.block_hierarchy``: the
+        triangles in spatially sorted blocks of :data:`_BLOCK`, groups of :data:`_BLOCK` blocks)."""
+        from smoothcli.analysis._distance_numba import block_hierarchy
+
         g = self.groups[0]
-        tc, tr = _triangle_spheres(g["a"], g["e0"], g["e1"])
-        lo, span = tc.min(axis=0), np.ptp(tc, axis=0)
-        cell = np.minimum((tc - lo) * (1023.0 / np.where(span > 0, span, 1.0)), 1023.0).astype(np.uint64)
-        code = np.zeros(len(tc), dtype=np.uint64)
-        for j in range(3):  # interleave the 10 bits of each axis
-            x = cell[:, j]
-            x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
-            x = (x | (x << np.uint64(8))) & np.uint64(0x0300F00F)
-            x = (x | (x << np.uint64(4))) & np.uint64(0x030C30C3)
-            x = (x | (x << np.uint64(2))) & np.uint64(0x09249249)
-            code |= x << np.uint64(j)
-        members = np.argsort(code, kind="stable")
-        c, r = tc[members], tr[members]
-
-        def spheres(start):  # centre and radius of each run of sorted triangles from start[k]
-            count = np.diff(np.append(start, len(c)))
-            centre = np.add.reduceat(c, start, axis=0) / count[:, None]
-            off = c - np.repeat(centre, count, axis=0)
-            return np.ascontiguousarray(centre), np.maximum.reduceat(np.sqrt(_dot(off, off)) + r, start)
-
-        bstart = np.arange(0, len(c), _BLOCK)
-        sstart = np.arange(0, len(bstart), _BLOCK)
-        (bc, br), (sc, sr) = spheres(bstart), spheres(bstart[sstart])
-        return (np.append(sstart, len(bstart)), np.append(bstart, len(c)), members, sc, sr, bc, br,
-                np.ascontiguousarray(tc), tr)
+        return block_hierarchy(*(np.ascontiguousarray(g[k]) for k in ("a", "e0", "e1")), _BLOCK)
 
     def _covering_trees(self, V, cKDTree):
         """One cKDTree per band of sample radii (factor 2 apart), largest first."""
@@ -424,6 +407,14 @@ class ShapeIndex:
         return trees
 
     # --- queries ----------------------------------------------------------------------------------
+
+    def compiled_triangles(self):
+        """The geometry arguments of the compiled kernels when this shape is one group of 3D triangles
+        measured by them, else None."""
+        if len(self.groups) != 1 or self._kernel(self.groups[0]) is None:
+            return None
+        g = self.groups[0]
+        return g["a"], g["e0"], g["e1"], g["g00"], g["g01"], g["g11"], g["normal"]
 
     def pair_distance(self, P, ids) -> np.ndarray:
         """Exact distance from each point ``P[i]`` to the primitive ``ids[i]`` (ids from :meth:`nearest`).
@@ -598,12 +589,14 @@ def preload(triangles: int = 0, largest: int | None = None) -> None:
         try:
             import smoothcli.analysis._distance_numba  # noqa: F401
 
-            # a search and a pair distance on a tetrahedron load both kernels here, once, not in
-            # every forked worker
+            # a search, a pair distance and a leaf's bounds on a tetrahedron load the kernels here,
+            # once, not in every forked worker
             tet = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
             index = ShapeIndex(tet, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
             index.nearest(tet + 0.5, seed=np.array([0, 1, -1, 2]))
             index.pair_distance(tet, np.arange(4))
+            _leaf_bounds(tet[[[0, 1, 2]]], np.zeros((1, 3)), np.zeros((1, 3), dtype=np.int64), np.ones(1), index,
+                         0.0, (np.zeros(1), np.zeros(1, dtype=np.int64)))
             compiled = True
         except Exception:  # a broken numba install: the numpy form
             pass
@@ -758,6 +751,14 @@ def _leaf_bounds(X, D, A, L, index, above, centre):
     """
     k = X.shape[1]
     dc, Rc = centre
+    geometry = index.compiled_triangles() if k == 3 and X.shape[2] == 3 else None
+    if geometry is not None:  # the same bounds, in one compiled pass
+        from smoothcli.analysis._distance_numba import leaf_bounds
+
+        ub = np.empty(len(X))
+        c = np.ascontiguousarray
+        leaf_bounds(c(X), c(D), c(A), c(L), c(dc), c(Rc), float(above), *geometry, ub)
+        return ub
     C = _corner_mean(X)
     reach = _length(X[:, 0] - C)
     for j in range(1, k):

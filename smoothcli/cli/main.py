@@ -138,6 +138,9 @@ def cli():
 
 def main():
     _install_early_stop()
+    from smoothcli.backend import policy
+
+    policy.own_process()  # numba, if a command loads it, skips its BLAS probe (see jit_numba)
     try:
         cli(prog_name="smoothcli")
     finally:

@@ -179,3 +179,58 @@ def test_choice_of_refinement(monkeypatch):
     assert idx.compiled is False  # and without numba
     segs = D.ShapeIndex(V[:, :2], np.array([[0, 1], [1, 2]]))
     assert segs._kernel(segs.groups[0]) is None  # segments stay on numpy
+
+
+@NEEDS_NUMBA
+@pytest.mark.parametrize("above", [-1.0, 0.02, 0.05])
+def test_compiled_leaf_bounds_equal_numpy_bit_for_bit(above):
+    # above = -1: every leaf takes all three bounds (the centroid's triangle, then its corners')
+    V, F = icosphere(3)
+    W = noisy(V, F, 0.3, seed=8)
+    fast, slow = index(W, F, True), index(W, F, False)
+    X = V[F]
+    dv, av = fast.nearest(V)
+    dc, rc = fast.nearest(X.mean(axis=1))
+    L = np.max(np.linalg.norm(X - np.roll(X, 1, axis=1), axis=2), axis=1)
+    args = (X, dv[F], av[F], L)
+    assert fast.compiled_triangles() is not None and slow.compiled_triangles() is None
+    got = D._leaf_bounds(*args, fast, above, (dc, rc))
+    want = D._leaf_bounds(*args, slow, above, (dc, rc))
+    assert np.array_equal(got, want)
+    # and they are upper bounds: no point of a leaf (corners, centroid) is farther
+    assert np.all(got >= np.maximum(dv[F].max(axis=1), dc))
+
+
+@NEEDS_NUMBA
+def test_the_blocked_scan_hierarchy_holds_every_triangle_in_its_boxes_and_sphere():
+    from smoothcli.analysis._distance_numba import block_hierarchy
+
+    V, F, _ = soup()
+    V = V[F[60:]].reshape(-1, 3)  # no slivers: one group of triangles (some of them huge)
+    F = np.arange(len(V)).reshape(-1, 3)
+    idx = D.ShapeIndex(V, F)
+    assert idx.blocks is not None
+    a, b, c = (V[F[:, j]] for j in range(3))
+    sstart, bstart, members, slo, shi, blo, bhi, tc, tr = block_hierarchy(a, b - a, c - a, 8)
+    assert np.array_equal(np.sort(members), np.arange(len(F)))
+    assert bstart[0] == 0 and bstart[-1] == len(F) and np.all(np.diff(bstart)[:-1] == 8)
+    assert sstart[-1] == len(bstart) - 1
+    T = V[F]
+    for j in range(len(bstart) - 1):
+        own = members[bstart[j]:bstart[j + 1]]
+        assert np.all(T[own].min(axis=1) >= blo[j]) and np.all(T[own].max(axis=1) <= bhi[j])
+    for s in range(len(sstart) - 1):
+        assert np.all(blo[sstart[s]:sstart[s + 1]] >= slo[s]) and np.all(bhi[sstart[s]:sstart[s + 1]] <= shi[s])
+    assert np.all(np.linalg.norm(T - tc[:, None], axis=2).max(axis=1) <= tr * (1 + 1e-15))
+
+
+def test_unit_normals_are_nps_cross_product_bit_for_bit():
+    # the normal's length is an einsum, whose sums follow the memory layout: the cross product must
+    # be laid out as np.cross lays it out (C order), or the normals (and distances) move in the last bit
+    V, F = icosphere(3)
+    W = noisy(V, F, 0.3, seed=3)
+    g = D.ShapeIndex(W, F).groups[0]
+    e0, e1 = W[F[:, 1]] - W[F[:, 0]], W[F[:, 2]] - W[F[:, 0]]
+    n = np.cross(e0, e1)
+    n = n / np.sqrt(np.einsum("...i,...i->...", n, n))[:, None]
+    assert all(np.array_equal(g["normal"][j], n[:, j]) for j in range(3))
