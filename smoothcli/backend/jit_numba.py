@@ -5,7 +5,7 @@ import sys
 
 import numba
 
-from smoothcli.backend import policy
+from smoothcli import _process
 
 
 def _arraymath_without_blas_probe():
@@ -29,7 +29,7 @@ def _arraymath_without_blas_probe():
             del sys.modules["scipy.linalg"]
 
 
-if policy.owns_process():
+if _process.owned():
     _arraymath_without_blas_probe()
 
 

@@ -62,25 +62,12 @@ class _State:
     cached = None  # whether numba could cache the machine code on disk
     threads = None  # requested thread count (None: all cores)
     warm = False  # warm_up() loaded the kernels: numba from MIN_ROWS_WARM rows
-    own = False  # the process is smoothcli's command line (see own_process)
 
 
 def mode():
     """``SMOOTHCLI_BACKEND``: 'auto' (the default, also for an unknown value), 'numba' or 'scipy'."""
     value = os.environ.get(ENV_BACKEND, "auto").strip().lower() or "auto"
     return value if value in ("auto", "numba", "scipy") else "auto"
-
-
-def own_process(own=True):
-    """Declare the process smoothcli's own (the command line's ``main``, before any numba import):
-    numba is then loaded without its BLAS probe (see :mod:`smoothcli.backend.jit_numba`), a change
-    to numba's state that a library in someone else's process must not make."""
-    _State.own = bool(own)
-
-
-def owns_process():
-    """Whether :func:`own_process` declared the process smoothcli's own."""
-    return _State.own
 
 
 def numba_available():

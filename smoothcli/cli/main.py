@@ -48,7 +48,7 @@ import signal  # noqa: E402
 
 import click  # noqa: E402
 
-from smoothcli import __version__  # noqa: E402
+from smoothcli import __version__, _process  # noqa: E402
 
 # name -> (module, attribute, one-line help shown by `smoothcli --help` without importing the module)
 COMMANDS = {
@@ -138,9 +138,7 @@ def cli():
 
 def main():
     _install_early_stop()
-    from smoothcli.backend import policy
-
-    policy.own_process()  # numba, if a command loads it, skips its BLAS probe (see jit_numba)
+    _process.own()  # numba, if a command loads it, skips its BLAS probe (see backend.jit_numba)
     try:
         cli(prog_name="smoothcli")
     finally:

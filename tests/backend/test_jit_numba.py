@@ -20,7 +20,7 @@ def _run(code):
 
 @NEEDS_NUMBA
 def test_the_command_lines_process_loads_the_kernels_without_importing_scipy_linalg():
-    code = ("import sys\nfrom smoothcli.backend import policy\npolicy.own_process()\n" + _KERNEL +
+    code = ("import sys\nfrom smoothcli import _process\n_process.own()\n" + _KERNEL +
             # scipy.linalg imports as ever afterwards, and numba's np.dot still finds the BLAS
             "import scipy.linalg, numba\n"
             "f = numba.njit(lambda a, b: np.dot(a, b))\n"
@@ -36,8 +36,8 @@ def test_a_library_process_loads_numba_as_numba_does():
 
 
 def test_the_command_line_declares_its_process_its_own():
-    code = ("import sys\nfrom smoothcli.cli import main as m\nfrom smoothcli.backend import policy\n"
+    code = ("import sys\nfrom smoothcli.cli import main as m\nfrom smoothcli import _process\n"
             "sys.argv = ['smoothcli', '--version']\n"
             "try:\n    m.main()\nexcept SystemExit:\n    pass\n"
-            "print(policy.owns_process())\n")
-    assert _run(code)[-1] == "True"
+            "print(_process.owned(), 'numpy' in sys.modules)\n")
+    assert _run(code)[-2:] == ["True", "False"]  # and --version imported no numpy for it
