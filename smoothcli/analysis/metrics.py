@@ -462,30 +462,42 @@ def ev(V_reference, cells_reference, V_candidate, cells_candidate=None, *, index
 # --- roughness ------------------------------------------------------------------------------------
 
 
-def _roughness(V, c, plan=None):
+def _edge_ends(V, e):
+    """The two ends of every edge ``e`` of ``V`` and the mean edge length (None without edges)."""
+    A, B = V[e[:, 0]], V[e[:, 1]]
+    return A, B, float(np.linalg.norm(B - A, axis=1).mean()) if len(e) else None
+
+
+def _roughness(V, c, plan=None, ends=None):
     """Roughness of ``V`` on cells ``c``; ``plan``: :func:`_roughness_plan` of ``c``, when shared by
-    several shapes of the same connectivity."""
+    several shapes of the same connectivity; ``ends``: :func:`_edge_ends` of ``V`` on its edges,
+    when already gathered."""
     n, d = V.shape
-    e, deg, keep, bins = _roughness_plan(c, d) if plan is None else plan
+    e, deg, keep, ends_of = _roughness_plan(c) if plan is None else plan
     if not len(e) or not keep.any():
         return None
-    A, B = V[e[:, 0]], V[e[:, 1]]
-    h = float(np.linalg.norm(B - A, axis=1).mean())
+    A, B, h = _edge_ends(V, e) if ends is None else ends
     if h == 0:
         return None
-    total = np.bincount(bins, weights=np.concatenate([B, A]).ravel(), minlength=n * d).reshape(n, d)
-    lap = total[keep] / deg[keep, None] - V[keep]
+    # each vertex's sum of its neighbours, one coordinate at a time (the same terms in the same order
+    # as one bincount over (vertex, coordinate) bins)
+    total = np.empty((n, d))
+    for j in range(d):
+        total[:, j] = np.bincount(ends_of, weights=np.concatenate([B[:, j], A[:, j]]), minlength=n)
+    if keep.all():  # a closed surface: no vertex left out, no masked copies
+        lap = total / deg[:, None] - V
+    else:
+        lap = total[keep] / deg[keep, None] - V[keep]
     return float(np.linalg.norm(lap, axis=1).mean() / h)
 
 
-def _roughness_plan(c, d):
+def _roughness_plan(c):
     """What roughness needs of the connectivity alone: the edges, each vertex's neighbour count,
-    the vertices with two or more, and the bins (i * d + j) summing every coordinate of the
-    neighbours in one bincount."""
+    the vertices with two or more, and the vertex each neighbour is summed into (the first ends,
+    then the second ends of the edges)."""
     e = c.edges()
     deg = np.bincount(e.ravel(), minlength=c.n_vertices)
-    bins = (np.concatenate([e[:, 0], e[:, 1]])[:, None] * d + np.arange(d)).ravel()
-    return e, deg, deg >= 2, bins
+    return e, deg, deg >= 2, np.concatenate([e[:, 0], e[:, 1]])
 
 
 def roughness(V, cells):
@@ -631,11 +643,11 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
     if "bbox_diagonal_ratio" in W:
         out["bbox_diagonal_ratio"] = _ratio(bbox_diagonal(C), bbox_diagonal(R))
     moved = [k for k in want if k.endswith(("_displacement", "_displacement_rel"))]
+    ends_r = None  # the reference's edge ends and mean edge length, for the _rel figures and roughness
     if moved and Vr.shape == Vc.shape:
-        rel = any(k.endswith("_rel") for k in moved)
-        e = cr.edges() if rel else ()
-        h = float(np.linalg.norm(R[e[:, 1]] - R[e[:, 0]], axis=1).mean()) if len(e) else None
-        out.update(_displacements(R, C, h, s))
+        if any(k.endswith("_rel") for k in moved):
+            ends_r = _edge_ends(R, cr.edges())
+        out.update(_displacements(R, C, None if ends_r is None else ends_r[2], s))
     same_faces = reference.n_faces > 0 and reference.n_faces == candidate.n_faces
     if W & set(NORMAL_KEYS) and same_faces and Vr.shape[1] in (2, 3):
         out.update(_normal_figures(_face_angles(R, reference.faces, C, candidate.faces, fav.get("r"), fav.get("c"))))
@@ -655,9 +667,9 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
                 out["ev"] = _ev(C, cc, L, lambda used: back["vertex"][used])
         elif want_ev:
             out["ev"] = _ev(C, cc, L, lambda used: index_r.distance(C[used]))
-    plan = _roughness_plan(cr, R.shape[1]) if cc is cr and {"roughness", "roughness_reference"} <= W else None
+    plan = _roughness_plan(cr) if cc is cr and {"roughness", "roughness_reference"} <= W else None
     if "roughness" in W:
         out["roughness"] = _roughness(C, cc, plan)
     if "roughness_reference" in W:
-        out["roughness_reference"] = _roughness(R, cr, plan)
+        out["roughness_reference"] = _roughness(R, cr, plan, ends_r)
     return {k: _clean(k, out.get(k)) for k in want}

@@ -83,7 +83,7 @@ class Cells:
         # faces those cost several hundred bytes per vertex.
         n, parts = self.n_vertices, []
         for p in self.polygons:
-            nxt = np.roll(p, -1, axis=1)
+            nxt = np.concatenate([p[:, 1:], p[:, :1]], axis=1)  # np.roll(p, -1, axis=1)
             lo = np.minimum(p, nxt).astype(np.int64)
             hi = np.maximum(p, nxt, out=nxt)
             keys = lo * n + hi
@@ -93,8 +93,10 @@ class Cells:
         del parts
         if not len(keys):
             return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
-        uniq, counts = np.unique(keys, return_counts=True)
-        del keys
+        keys.sort()  # np.unique's sort and run lengths, without its overhead (keys is ours)
+        start = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
+        uniq, counts = keys[start], np.diff(np.append(start, len(keys)))
+        del keys, start
         edges = np.stack([uniq // self.n_vertices, uniq % self.n_vertices], axis=1)
         return edges, counts
 
