@@ -572,6 +572,12 @@ class ShapeIndex:
         arg[rows[better]] = self.offsets[t["group"]] + prim[first[better]]
 
 
+def compiles(triangles: int) -> bool:
+    """Whether :func:`preload` of a run measuring ``triangles`` in all loads the compiled kernels
+    (numba's import and first load, ~0.6 s)."""
+    return triangles >= COMPILED_FROM and policy.mode() != "scipy" and policy.numba_available()
+
+
 def preload(triangles: int = 0, largest: int | None = None) -> None:
     """Import what distance searches need (before forking workers: each then has it at no cost):
     the compiled kernels when a run measures at least :data:`COMPILED_FROM` triangles in all (their
@@ -585,7 +591,7 @@ def preload(triangles: int = 0, largest: int | None = None) -> None:
     True
     """
     compiled = False
-    if triangles >= COMPILED_FROM and policy.mode() != "scipy" and policy.numba_available():
+    if compiles(triangles):
         try:
             import smoothcli.analysis._distance_numba  # noqa: F401
 

@@ -392,3 +392,52 @@ def test_help_lists_each_option_in_one_section():
 
     assert_each_option_in_one_section(metrics, "metrics",
                                       ["What to measure", "Quality gates", "Input and output", "Batch"])
+
+
+def _pair_job(tmp_path, n=6):
+    V, F = icosphere(2)
+    jobs = []
+    for i in range(n):
+        ref = write(tmp_path / f"r{i}.ply", V * (1 + i / 10), F)
+        jobs.append((ref, write(tmp_path / f"c{i}.ply", noisy(V, F, 0.2, seed=i) * (1 + i / 10), F), None))
+    (tmp_path / "c3.ply").write_text("ply\nformat nonsense\n")  # a broken candidate
+    return cli_metrics._MeasureJob(jobs, [None] * n, 3000, M.KEYS, None, False)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the helper is a forked process")
+def test_what_the_helper_measures_while_numba_loads_is_what_the_pair_alone_gives(tmp_path, monkeypatch):
+    from smoothcli.analysis import distance as D
+    from smoothcli.cli.batch.tasks import STDIO, Task
+    from smoothcli.io import read_shape
+
+    job = _pair_job(tmp_path)
+    monkeypatch.setattr(D, "compiles", lambda triangles: True)  # as where numba is installed
+    monkeypatch.setattr(D, "preload", lambda *a, **k: __import__("time").sleep(2.0))  # numba loading
+    job.preload()
+    assert sorted(job.ready) == [0, 1, 2, 4, 5]  # every pair but the broken one, while "numba loaded"
+    assert set(job.ready[0]) == set(M.KEYS) - set(M.DISTANCE_KEYS)
+    for i, (ref, cand, _) in enumerate(job.jobs):
+        m, _, problem = job.run(Task(i, cand, STDIO)).report
+        if i == 3:  # the pair's worker reports the broken file, as without a helper
+            assert m is None and "c3.ply" in problem
+            continue
+        assert m == M.compare(read_shape(ref), read_shape(cand), samples=3000)  # the same figures, in order
+        assert list(m) == list(M.KEYS)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the helper is a forked process")
+def test_the_helper_is_stopped_and_reaped_when_loading_is_interrupted(tmp_path, monkeypatch):
+    from smoothcli.analysis import distance as D
+
+    job = _pair_job(tmp_path)
+    monkeypatch.setattr(D, "compiles", lambda triangles: True)
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(D, "preload", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        job.preload()
+    assert job.helper is not None and job.ready == {}
+    with pytest.raises(ChildProcessError):  # killed and reaped: no zombie left
+        os.waitpid(job.helper.pid, os.WNOHANG)

@@ -570,10 +570,12 @@ class _MeasureJob:
     def __init__(self, jobs, heat_paths, samples, keys, vmax, debug, fmt=None):
         self.jobs, self.heat_paths, self.refs = jobs, heat_paths, {}  # refs: the last reference read
         self.samples, self.keys, self.vmax, self.debug, self.fmt = samples, keys, vmax, debug, fmt
+        self.ready, self.distance_keys = {}, None  # figures measured by preload's helper, per pair
+        self.helper = None  # that helper (a _Helper), once preload has started it
 
     def preload(self):
         """Import (and compile) what every pair needs before the workers are forked."""
-        from smoothcli.analysis.distance import preload
+        from smoothcli.analysis.distance import BLOCKED_UP_TO, compiles, preload
         from smoothcli.analysis.metric_keys import DISTANCE_KEYS
 
         if not set(self.keys) & set(DISTANCE_KEYS):
@@ -582,7 +584,22 @@ class _MeasureJob:
             faces = self.reference(self.jobs[0][0]).n_faces
         except Exception:
             faces = 0  # its pair reports the problem
-        preload(faces * len(self.jobs), largest=faces)  # a bigger shape imports the tree where it is measured
+        rest = [k for k in self.keys if k not in DISTANCE_KEYS]
+        # While numba loads here (~0.6 s on one core), a helper on the other core measures what needs
+        # no search for as many pairs as it can (small shapes: a few ms a pair); their workers then
+        # measure the distances only.
+        helper = (_Helper(self, rest) if rest and len(self.jobs) > 1 and 0 < faces <= BLOCKED_UP_TO
+                  and compiles(faces * len(self.jobs)) else None)
+        self.helper = helper
+        try:
+            preload(faces * len(self.jobs), largest=faces)  # a bigger shape imports the tree where it is measured
+        except BaseException:
+            if helper is not None:
+                helper.kill()
+            raise
+        if helper is not None:
+            self.ready = helper.collect()
+            self.distance_keys = [k for k in self.keys if k in DISTANCE_KEYS]
 
     def _read(self, path):
         from smoothcli.io import read_shape
@@ -606,7 +623,12 @@ class _MeasureJob:
             ref = self.reference(ref_path)
             label = path
             cand = self._read(path)
-            m = compare(ref, cand, samples=self.samples, keys=self.keys)
+            ready = self.ready.get(task.index)
+            if ready is None:
+                m = compare(ref, cand, samples=self.samples, keys=self.keys)
+            else:  # the rest was measured while numba loaded (the same figures: each is computed alone)
+                m = compare(ref, cand, samples=self.samples, keys=self.distance_keys)
+                m = {k: ready[k] if k in ready else m[k] for k in self.keys}
             heat = self.heat_paths[task.index]
             if heat is not None:
                 with guard.writing() if guard is not None else contextlib.nullcontext():
@@ -615,6 +637,89 @@ class _MeasureJob:
         except Exception as e:
             outcome = (None, None, _failure(_label(label), e, self.debug))
         return Result(task.index, OK, report=outcome)
+
+
+class _Helper:
+    """A forked process that measures the figures ``keys`` (no distance searches) of ``job``'s pairs
+    in order until :meth:`collect` asks for them. It writes nothing but its pipe: a pair it cannot
+    read or measure is left to its worker, which reports it as ever; Ctrl-C ends it silently."""
+
+    def __init__(self, job, keys):
+        import signal
+
+        self.pid = None
+        stop_r, stop_w = os.pipe()
+        out_r, out_w = os.pipe()
+        try:
+            pid = os.fork()
+        except OSError:  # no helper: the workers measure everything
+            for fd in (stop_r, stop_w, out_r, out_w):
+                os.close(fd)
+            return
+        if pid == 0:  # the helper
+            try:
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    signal.signal(sig, signal.SIG_DFL)
+                os.close(stop_w)
+                os.close(out_r)
+                self._measure(job, keys, stop_r, out_w)
+            finally:
+                os._exit(0)
+        os.close(stop_r)
+        os.close(out_w)
+        self.pid, self.stop, self.out = pid, stop_w, out_r
+
+    @staticmethod
+    def _measure(job, keys, stop, out):
+        import pickle
+        import select
+
+        from smoothcli.analysis.metrics import compare
+
+        done = {}
+        for i, (ref_path, path, _) in enumerate(job.jobs):
+            if select.select([stop], [], [], 0)[0]:  # the parent is ready for the workers
+                break
+            try:
+                done[i] = compare(job.reference(ref_path), job._read(path), keys=keys)
+            except Exception:
+                pass
+        data = memoryview(pickle.dumps(done))
+        while data:
+            data = data[os.write(out, data):]
+
+    def collect(self) -> dict:
+        """The figures measured so far, per pair index (the helper stops after its current pair)."""
+        import pickle
+
+        if self.pid is None:
+            return {}
+        os.close(self.stop)  # end of file on its stop pipe: it stops
+        chunks = []
+        with os.fdopen(self.out, "rb") as f:
+            chunks.append(f.read())
+        os.waitpid(self.pid, 0)
+        try:
+            done = pickle.loads(b"".join(chunks))
+        except Exception:  # it died mid-write: the workers measure everything
+            done = {}
+        return done if isinstance(done, dict) else {}
+
+    def kill(self):
+        import signal
+
+        if self.pid is None:
+            return
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+        except OSError:
+            pass
+        for fd in (self.stop, self.out):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
 
 
 def _pooled(job, workers, advance):
