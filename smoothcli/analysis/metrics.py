@@ -330,9 +330,11 @@ def _face_angles(Vr, faces_r, Vc, faces_c, n=None, m=None):
     n = face_area_vectors(Vr, faces_r) if n is None else n
     m = face_area_vectors(Vc, faces_c) if m is None else m
     ok = np.any(n != 0, axis=1) & np.any(m != 0, axis=1)
-    if not ok.any():
-        return None
-    n, m = unit_rows(n[ok]), unit_rows(m[ok])  # unit first: no overflow or underflow in the products
+    if not ok.all():
+        if not ok.any():
+            return None
+        n, m = n[ok], m[ok]
+    n, m = unit_rows(n), unit_rows(m)  # unit first: no overflow or underflow in the products
     return np.arctan2(np.linalg.norm(cross(n, m), axis=1), np.einsum("ij,ij->i", n, m))
 
 
