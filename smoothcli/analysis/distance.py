@@ -17,7 +17,8 @@ mesh (:data:`BLOCKED_UP_TO`) where numba is loaded skips the trees: a compiled s
 in spatially sorted blocks and groups of blocks, each in a known box (each triangle within a known
 radius of its centroid), skips whatever cannot come nearer than the best so far and measures the rest
 (the same distances). The branch and bound's per-triangle bounds (:func:`_leaf_bounds`) are compiled
-there too, operation for operation.
+wherever the other shape is one group of 3D triangles measured by the compiled kernels (small or
+not), operation for operation.
 """
 from __future__ import annotations
 

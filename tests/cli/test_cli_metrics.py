@@ -401,7 +401,9 @@ def _pair_job(tmp_path, n=6):
         ref = write(tmp_path / f"r{i}.ply", V * (1 + i / 10), F)
         jobs.append((ref, write(tmp_path / f"c{i}.ply", noisy(V, F, 0.2, seed=i) * (1 + i / 10), F), None))
     (tmp_path / "c3.ply").write_text("ply\nformat nonsense\n")  # a broken candidate
-    return cli_metrics._MeasureJob(jobs, [None] * n, 3000, M.KEYS, None, False)
+    job = cli_metrics._MeasureJob(jobs, [None] * n, 3000, M.KEYS, None, False)
+    job.parallel = True  # as for a run on several cores
+    return job
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="the helper is a forked process")
@@ -441,3 +443,19 @@ def test_the_helper_is_stopped_and_reaped_when_loading_is_interrupted(tmp_path, 
     assert job.helper is not None and job.ready == {}
     with pytest.raises(ChildProcessError):  # killed and reaped: no zombie left
         os.waitpid(job.helper.pid, os.WNOHANG)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the helper is a forked process")
+def test_no_helper_for_a_serial_run_or_a_pair_read_from_standard_input(tmp_path, monkeypatch):
+    from smoothcli.analysis import distance as D
+
+    monkeypatch.setattr(D, "compiles", lambda triangles: True)
+    monkeypatch.setattr(D, "preload", lambda *a, **k: None)
+    job = _pair_job(tmp_path)
+    job.parallel = False  # --jobs 1: one core, strictly
+    job.preload()
+    assert job.helper is None and job.ready == {}
+    job = _pair_job(tmp_path)
+    job.jobs[-1] = (job.jobs[-1][0], "-", None)  # the helper must not read what the worker will
+    job.preload()
+    assert job.helper is None and job.ready == {}

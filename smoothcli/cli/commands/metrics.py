@@ -447,6 +447,7 @@ def _run(reference, candidates, as_json, as_csv, only, thresholds, samples, heat
                 err(_failure(_label(jobs[0][0]), e, debug))
                 sys.exit(ExitCode.FAILED)
         workers = _workers(n_jobs, jobs)
+        job.parallel = workers > 1  # several cores are the run's: preload may use one for its helper
         if workers > 1:
             try:
                 remote = iter(_pooled(job, workers, None if progress is None else (lambda: progress.advance(task))))
@@ -572,6 +573,7 @@ class _MeasureJob:
         self.samples, self.keys, self.vmax, self.debug, self.fmt = samples, keys, vmax, debug, fmt
         self.ready, self.distance_keys = {}, None  # figures measured by preload's helper, per pair
         self.helper = None  # that helper (a _Helper), once preload has started it
+        self.parallel = False  # whether the run has several cores (no helper for a serial one)
 
     def preload(self):
         """Import (and compile) what every pair needs before the workers are forked."""
@@ -588,7 +590,7 @@ class _MeasureJob:
         # While numba loads here (~0.6 s on one core), a helper on the other core measures what needs
         # no search for as many pairs as it can (small shapes: a few ms a pair); their workers then
         # measure the distances only.
-        helper = (_Helper(self, rest) if rest and len(self.jobs) > 1 and 0 < faces <= BLOCKED_UP_TO
+        helper = (_Helper.start(self, rest) if self.parallel and rest and 0 < faces <= BLOCKED_UP_TO
                   and compiles(faces * len(self.jobs)) else None)
         self.helper = helper
         try:
@@ -641,83 +643,118 @@ class _MeasureJob:
 
 class _Helper:
     """A forked process that measures the figures ``keys`` (no distance searches) of ``job``'s pairs
-    in order until :meth:`collect` asks for them. It writes nothing but its pipe: a pair it cannot
-    read or measure is left to its worker, which reports it as ever; Ctrl-C ends it silently."""
+    in order, each sent down a pipe as soon as it is measured, until :meth:`collect` takes what has
+    arrived and ends it. It writes nothing else (its stdout and stderr are /dev/null, warnings
+    ignored: the pair's worker reports them); a pair it cannot read or measure is left to its worker,
+    which reports it as ever; it never reads standard input; Ctrl-C or SIGTERM ends it silently."""
 
-    def __init__(self, job, keys):
+    def __init__(self, pid, out):
+        self.pid, self.out = pid, out
+
+    @classmethod
+    def start(cls, job, keys):
+        """The helper, running; or None (a pair read from standard input, or no pipe or fork)."""
         import signal
 
-        self.pid = None
-        stop_r, stop_w = os.pipe()
-        out_r, out_w = os.pipe()
+        if any("-" in (ref, cand) for ref, cand, _ in job.jobs):
+            return None
+        fds = []
+        stop = (signal.SIGINT, signal.SIGTERM)
         try:
-            pid = os.fork()
-        except OSError:  # no helper: the workers measure everything
-            for fd in (stop_r, stop_w, out_r, out_w):
+            fds = list(os.pipe())
+            try:  # room for every pair's figures (Linux), so that it never waits for the parent
+                import fcntl
+
+                fcntl.fcntl(fds[1], fcntl.F_SETPIPE_SZ, 1 << 20)
+            except (ImportError, AttributeError, OSError):
+                pass
+            # signals held across the fork: the child must not run the parent's handlers
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+            try:
+                pid = os.fork()
+            except OSError:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+                raise
+            if pid != 0:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        except (OSError, ValueError):  # no helper: the workers measure everything
+            for fd in fds:
                 os.close(fd)
-            return
+            return None
         if pid == 0:  # the helper
             try:
-                for sig in (signal.SIGINT, signal.SIGTERM):
+                for sig in stop:
                     signal.signal(sig, signal.SIG_DFL)
-                os.close(stop_w)
-                os.close(out_r)
-                self._measure(job, keys, stop_r, out_w)
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+                os.close(fds[0])
+                null = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, 1)
+                os.dup2(null, 2)
+                cls._measure(job, keys, fds[1])
             finally:
                 os._exit(0)
-        os.close(stop_r)
-        os.close(out_w)
-        self.pid, self.stop, self.out = pid, stop_w, out_r
+        os.close(fds[1])
+        return cls(pid, fds[0])
 
     @staticmethod
-    def _measure(job, keys, stop, out):
+    def _measure(job, keys, out):
         import pickle
-        import select
+        import struct
+        import warnings
 
         from smoothcli.analysis.metrics import compare
 
-        done = {}
+        warnings.simplefilter("ignore")
         for i, (ref_path, path, _) in enumerate(job.jobs):
-            if select.select([stop], [], [], 0)[0]:  # the parent is ready for the workers
-                break
             try:
-                done[i] = compare(job.reference(ref_path), job._read(path), keys=keys)
+                figures = compare(job.reference(ref_path), job._read(path), keys=keys)
             except Exception:
-                pass
-        data = memoryview(pickle.dumps(done))
-        while data:
-            data = data[os.write(out, data):]
+                continue
+            data = pickle.dumps((i, figures))
+            data = memoryview(struct.pack("<Q", len(data)) + data)
+            while data:
+                data = data[os.write(out, data):]
 
     def collect(self) -> dict:
-        """The figures measured so far, per pair index (the helper stops after its current pair)."""
+        """The figures the helper has sent, per pair index; the helper is ended and reaped (a pair it
+        was measuring is left to its worker)."""
         import pickle
+        import struct
 
-        if self.pid is None:
-            return {}
-        os.close(self.stop)  # end of file on its stop pipe: it stops
-        chunks = []
-        with os.fdopen(self.out, "rb") as f:
-            chunks.append(f.read())
-        os.waitpid(self.pid, 0)
         try:
-            done = pickle.loads(b"".join(chunks))
-        except Exception:  # it died mid-write: the workers measure everything
-            done = {}
-        return done if isinstance(done, dict) else {}
+            self.kill(close=False)
+            with os.fdopen(self.out, "rb") as f:
+                data = f.read()
+        except OSError:
+            return {}
+        done, at = {}, 0
+        while at + 8 <= len(data):
+            (size,) = struct.unpack_from("<Q", data, at)
+            if at + 8 + size > len(data):
+                break  # cut short
+            try:
+                i, figures = pickle.loads(data[at + 8:at + 8 + size])
+            except Exception:
+                break
+            done[i] = figures
+            at += 8 + size
+        return done
 
-    def kill(self):
+    def kill(self, close=True):
         import signal
 
-        if self.pid is None:
-            return
         try:
             os.kill(self.pid, signal.SIGKILL)
-            os.waitpid(self.pid, 0)
         except OSError:
             pass
-        for fd in (self.stop, self.out):
+        finally:
             try:
-                os.close(fd)
+                os.waitpid(self.pid, 0)
+            except OSError:
+                pass
+        if close:
+            try:
+                os.close(self.out)
             except OSError:
                 pass
 
