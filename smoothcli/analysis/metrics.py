@@ -122,6 +122,16 @@ def _times(x, scale, power=1):
     return float(x)
 
 
+def _row_norms(x):
+    """``np.linalg.norm(x, axis=1)`` of a real (m, d) array (its very operations), without its checks."""
+    return np.sqrt(np.add.reduce(x * x, axis=1))
+
+
+def _avg(x):
+    """``x.mean()`` of a 1-D float array (numpy's sum, then the division), without its checks."""
+    return float(np.add.reduce(x) / len(x))
+
+
 # --- sizes ----------------------------------------------------------------------------------------
 
 
@@ -258,7 +268,7 @@ def centroid(V) -> np.ndarray:
 
 
 def _mean_radius(V):
-    return float(np.linalg.norm(V - V.mean(axis=0), axis=1).mean())
+    return _avg(_row_norms(V - V.mean(axis=0)))
 
 
 def mean_radius(V) -> float:
@@ -278,10 +288,10 @@ def mean_radius(V) -> float:
 
 
 def _displacements(A, B, edge_length, scale=1.0):
-    d = np.linalg.norm(B - A, axis=1)
+    d = _row_norms(B - A)
     out = {
-        "mean_displacement": float(d.mean()) if len(d) else 0.0,
-        "rms_displacement": float(np.sqrt(np.mean(d * d))) if len(d) else 0.0,
+        "mean_displacement": _avg(d) if len(d) else 0.0,
+        "rms_displacement": float(np.sqrt(_avg(d * d))) if len(d) else 0.0,
         "max_displacement": float(d.max()) if len(d) else 0.0,
     }
     for k in ("mean", "rms", "max"):
@@ -335,7 +345,7 @@ def _face_angles(Vr, faces_r, Vc, faces_c, n=None, m=None):
             return None
         n, m = n[ok], m[ok]
     n, m = unit_rows(n), unit_rows(m)  # unit first: no overflow or underflow in the products
-    return np.arctan2(np.linalg.norm(cross(n, m), axis=1), np.einsum("ij,ij->i", n, m))
+    return np.arctan2(_row_norms(cross(n, m)), np.einsum("ij,ij->i", n, m))
 
 
 def normal_errors(V_reference, faces_reference, V_candidate, faces_candidate=None) -> dict:
@@ -379,7 +389,7 @@ def _normal_figures(angle):
     if angle is None:
         return dict.fromkeys(("normal_error_deg", "normal_error_rms_deg", "flipped_faces"))
     deg = np.degrees(angle)
-    return {"normal_error_deg": float(deg.mean()), "normal_error_rms_deg": float(np.sqrt(np.mean(deg * deg))),
+    return {"normal_error_deg": _avg(deg), "normal_error_rms_deg": float(np.sqrt(_avg(deg * deg))),
             "flipped_faces": int(np.count_nonzero(angle > math.pi / 2))}
 
 
@@ -467,7 +477,7 @@ def ev(V_reference, cells_reference, V_candidate, cells_candidate=None, *, index
 def _edge_ends(V, e):
     """The two ends of every edge ``e`` of ``V`` and the mean edge length (None without edges)."""
     A, B = V[e[:, 0]], V[e[:, 1]]
-    return A, B, float(np.linalg.norm(B - A, axis=1).mean()) if len(e) else None
+    return A, B, _avg(_row_norms(B - A)) if len(e) else None
 
 
 def _roughness(V, c, plan=None, ends=None):
@@ -490,7 +500,7 @@ def _roughness(V, c, plan=None, ends=None):
         lap = total / deg[:, None] - V
     else:
         lap = total[keep] / deg[keep, None] - V[keep]
-    return float(np.linalg.norm(lap, axis=1).mean() / h)
+    return float(_avg(_row_norms(lap)) / h)
 
 
 def _roughness_plan(c):
@@ -630,8 +640,8 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
         out["volume_ratio"] = _ratio(vc, vr)
     if "area_ratio" in W:
         if fav:
-            out["area_ratio"] = _ratio(float((0.5 * np.linalg.norm(fav["c"], axis=1)).sum()),
-                                       float((0.5 * np.linalg.norm(fav["r"], axis=1)).sum()))
+            out["area_ratio"] = _ratio(float(np.add.reduce(0.5 * _row_norms(fav["c"]))),
+                                       float(np.add.reduce(0.5 * _row_norms(fav["r"]))))
         else:
             out["area_ratio"] = _ratio(_area(C, cc), _area(R, cr))
     if "length_ratio" in W:

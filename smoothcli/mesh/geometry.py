@@ -80,7 +80,7 @@ def cross(u, v) -> np.ndarray:
     >>> cross(np.array([[1., 0, 0]]), np.array([[0., 1, 0]])).tolist()
     [[0.0, 0.0, 1.0]]
     """
-    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    out = np.empty(u.shape if u.shape == v.shape else np.broadcast_shapes(u.shape, v.shape))
     u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
     v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
     np.subtract(u1 * v2, u2 * v1, out=out[..., 0])

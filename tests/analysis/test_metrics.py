@@ -475,3 +475,12 @@ def test_heatmap_colours_are_matplotlibs_ylorrd():
     lut = matplotlib.colormaps["YlOrRd"].resampled(256)  # entry i is the map at i / 255
     want = np.rint(lut(np.arange(256))[:, :3] * 255)
     assert np.abs(colormap(np.arange(256) / 255, 1.0).astype(int) - want).max() <= 1
+
+
+def test_row_norms_and_means_are_numpys_to_the_bit():
+    # compare() takes these shortcuts past numpy's argument checks, on every pair it measures
+    rng = np.random.default_rng(11)
+    for x in (rng.normal(size=(1000, 3)), rng.normal(size=(999, 2)) * 1e-150, np.abs(rng.normal(size=(7, 3))) * 1e150):
+        assert np.array_equal(M._row_norms(x), np.linalg.norm(x, axis=1))
+        d = np.linalg.norm(x, axis=1)
+        assert M._avg(d) == float(d.mean()) and M._avg(d * d) == float(np.mean(d * d))
