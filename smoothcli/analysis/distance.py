@@ -32,7 +32,7 @@ from smoothcli.backend import policy
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.cells import as_cells
 from smoothcli.mesh.geometry import as_vertices as _as_V
-from smoothcli.mesh.geometry import bbox_diagonal, lumped_mass, triangle_areas, unit_scale
+from smoothcli.mesh.geometry import bbox_diagonal, cross, lumped_mass, row_norms, triangle_areas, unit_scale
 
 # Triangles from which a search imports numba for its compiled refinement (about 0.3 s once, what
 # one search over a few thousand triangles costs); below, only when numba is already loaded.
@@ -63,8 +63,8 @@ def _dot(x, y):
     return np.einsum("...i,...i->...", x, y)
 
 
-# The corner mean and the side length of many small faces, as X.mean(axis=1) and np.linalg.norm(axis=1)
-# compute them (a sum in order over the short axis), bit for bit, without their per-call overhead:
+# The corner mean of many small faces, as X.mean(axis=1) computes it (a sum in order over the short
+# axis), bit for bit, without its per-call overhead (with geometry.row_norms for their side lengths):
 # they run on every face of every pair measured.
 
 
@@ -74,14 +74,6 @@ def _corner_mean(X):
     for j in range(1, X.shape[1]):
         s += X[:, j]
     return s / X.shape[1]
-
-
-def _length(x):
-    """``np.linalg.norm(x, axis=1)`` of (n, d) vectors."""
-    s = x[:, 0] * x[:, 0]
-    for j in range(1, x.shape[1]):
-        s += x[:, j] * x[:, j]
-    return np.sqrt(s)
 
 
 # --- exact distances to primitives ----------------------------------------------------------------
@@ -237,6 +229,11 @@ def _segment_pieces(A, B, owner, limit):
 # --- the index ------------------------------------------------------------------------------------
 
 
+def _kernel_geometry(g):
+    """What every compiled kernel reads of a group of 3D triangles (see ``_distance_numba``)."""
+    return g["a"], g["e0"], g["e1"], g["g00"], g["g01"], g["g11"], g["normal"]
+
+
 def _triangle_spheres(a, e0, e1):
     """Each triangle's centroid and the largest distance from it to a corner: the whole triangle
     lies within that radius of it."""
@@ -297,10 +294,7 @@ class ShapeIndex:
                      "g00": g00, "g01": g01, "g11": g11, "dist2": _triangle_dist2}
             group["plane"] = self.dim in (2, 3)
             if self.dim == 3:
-                nrm = np.empty_like(e0)  # np.cross's products and differences, without its overhead
-                for j in range(3):  # (C order: einsum's sums, as in _dot, follow the memory layout)
-                    u, v = (j + 1) % 3, (j + 2) % 3
-                    nrm[:, j] = e0[:, u] * e1[:, v] - e0[:, v] * e1[:, u]
+                nrm = cross(e0, e1)  # np.cross's bits, in C order (einsum's sums, as in _dot, follow the layout)
                 group["normal"] = nrm / np.sqrt(_dot(nrm, nrm))[:, None]
             self.groups.append(group)
         if len(seg):
@@ -414,8 +408,7 @@ class ShapeIndex:
         measured by them, else None."""
         if len(self.groups) != 1 or self._kernel(self.groups[0]) is None:
             return None
-        g = self.groups[0]
-        return g["a"], g["e0"], g["e1"], g["g00"], g["g01"], g["g11"], g["normal"]
+        return _kernel_geometry(self.groups[0])
 
     def pair_distance(self, P, ids) -> np.ndarray:
         """Exact distance from each point ``P[i]`` to the primitive ``ids[i]`` (ids from :meth:`nearest`).
@@ -440,8 +433,7 @@ class ShapeIndex:
                 out.fill(np.inf)
                 n = len(P)
                 kernel(P, np.arange(n), np.zeros((n, 1)), np.arange(n).reshape(n, 1), np.zeros(n), ids,
-                       g["a"], g["e0"], g["e1"], g["g00"], g["g01"], g["g11"], g["normal"], out,
-                       np.zeros(n, dtype=np.int64), 0)
+                       *_kernel_geometry(g), out, np.zeros(n, dtype=np.int64), 0)
                 return out
             for lo in range(0, len(P), _PAIRS):
                 sl = slice(lo, lo + _PAIRS)
@@ -474,8 +466,7 @@ class ShapeIndex:
         if self.blocks is not None:
             seed = np.full(len(P), -1, dtype=np.int64) if seed is None else np.asarray(seed, dtype=np.int64)
             g = self.groups[0]
-            self._scan(np.ascontiguousarray(P), seed, *self.blocks, g["a"], g["e0"], g["e1"], g["g00"],
-                       g["g01"], g["g11"], g["normal"], best2, arg)
+            self._scan(np.ascontiguousarray(P), seed, *self.blocks, *_kernel_geometry(g), best2, arg)
             return np.sqrt(best2), arg
         if seed is not None:  # -1: no seed for that point
             seed = np.asarray(seed, dtype=np.int64)
@@ -553,8 +544,8 @@ class ShapeIndex:
         sample), into ``best2`` and ``arg``."""
         kernel = self._kernel(g)
         if kernel is not None:
-            kernel(P, idx, dk, ik, t["radius"], t["owner"], g["a"], g["e0"], g["e1"], g["g00"], g["g01"],
-                   g["g11"], g["normal"], best2, arg, int(self.offsets[t["group"]]))
+            kernel(P, idx, dk, ik, t["radius"], t["owner"], *_kernel_geometry(g), best2, arg,
+                   int(self.offsets[t["group"]]))
             return
         need = dk - t["radius"][ik] < np.sqrt(best2[idx])[:, None]
         row, col = np.nonzero(need)
@@ -668,10 +659,10 @@ def _vertex_weights(V, c):
 def _longest_side(X):
     k = X.shape[1]
     if k == 2:
-        return _length(X[:, 1] - X[:, 0])
-    longest = _length(X[:, 1] - X[:, 0])
+        return row_norms(X[:, 1] - X[:, 0])
+    longest = row_norms(X[:, 1] - X[:, 0])
     for j in range(1, k):
-        np.maximum(longest, _length(X[:, (j + 1) % k] - X[:, j]), out=longest)
+        np.maximum(longest, row_norms(X[:, (j + 1) % k] - X[:, j]), out=longest)
     return longest
 
 
@@ -767,9 +758,9 @@ def _leaf_bounds(X, D, A, L, index, above, centre):
         leaf_bounds(c(X), c(D), c(A), c(L), c(dc), c(Rc), float(above), *geometry, ub)
         return ub
     C = _corner_mean(X)
-    reach = _length(X[:, 0] - C)
+    reach = row_norms(X[:, 0] - C)
     for j in range(1, k):
-        np.maximum(reach, _length(X[:, j] - C), out=reach)
+        np.maximum(reach, row_norms(X[:, j] - C), out=reach)
     ub = np.minimum(D.max(axis=1) + (1.0 / math.sqrt(3.0) if k == 3 else 0.5) * L, dc + reach)
     # the centroid's primitive first, for every leaf, then the corners' for those still above
     for Rs in ([Rc], [A[:, j] for j in range(k)]):

@@ -100,6 +100,7 @@ from smoothcli.mesh.geometry import (
     face_area_vectors,
     lumped_mass,
     mean_edge_length,  # noqa: F401  (a figure of this module too)
+    row_norms,
     signed_volume,
     surface_area,
     unit_rows,
@@ -120,11 +121,6 @@ def _times(x, scale, power=1):
     for _ in range(power):
         x = x * scale
     return float(x)
-
-
-def _row_norms(x):
-    """``np.linalg.norm(x, axis=1)`` of a real (m, d) array (its very operations), without its checks."""
-    return np.sqrt(np.add.reduce(x * x, axis=1))
 
 
 def _avg(x):
@@ -268,7 +264,7 @@ def centroid(V) -> np.ndarray:
 
 
 def _mean_radius(V):
-    return _avg(_row_norms(V - V.mean(axis=0)))
+    return _avg(row_norms(V - V.mean(axis=0)))
 
 
 def mean_radius(V) -> float:
@@ -288,7 +284,7 @@ def mean_radius(V) -> float:
 
 
 def _displacements(A, B, edge_length, scale=1.0):
-    d = _row_norms(B - A)
+    d = row_norms(B - A)
     out = {
         "mean_displacement": _avg(d) if len(d) else 0.0,
         "rms_displacement": float(np.sqrt(_avg(d * d))) if len(d) else 0.0,
@@ -345,7 +341,7 @@ def _face_angles(Vr, faces_r, Vc, faces_c, n=None, m=None):
             return None
         n, m = n[ok], m[ok]
     n, m = unit_rows(n), unit_rows(m)  # unit first: no overflow or underflow in the products
-    return np.arctan2(_row_norms(cross(n, m)), np.einsum("ij,ij->i", n, m))
+    return np.arctan2(row_norms(cross(n, m)), np.einsum("ij,ij->i", n, m))
 
 
 def normal_errors(V_reference, faces_reference, V_candidate, faces_candidate=None) -> dict:
@@ -477,7 +473,7 @@ def ev(V_reference, cells_reference, V_candidate, cells_candidate=None, *, index
 def _edge_ends(V, e):
     """The two ends of every edge ``e`` of ``V`` and the mean edge length (None without edges)."""
     A, B = V[e[:, 0]], V[e[:, 1]]
-    return A, B, _avg(_row_norms(B - A)) if len(e) else None
+    return A, B, _avg(row_norms(B - A)) if len(e) else None
 
 
 def _roughness(V, c, plan=None, ends=None):
@@ -500,7 +496,7 @@ def _roughness(V, c, plan=None, ends=None):
         lap = total / deg[:, None] - V
     else:
         lap = total[keep] / deg[keep, None] - V[keep]
-    return float(_avg(_row_norms(lap)) / h)
+    return float(_avg(row_norms(lap)) / h)
 
 
 def _roughness_plan(c):
@@ -640,8 +636,8 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
         out["volume_ratio"] = _ratio(vc, vr)
     if "area_ratio" in W:
         if fav:
-            out["area_ratio"] = _ratio(float(np.add.reduce(0.5 * _row_norms(fav["c"]))),
-                                       float(np.add.reduce(0.5 * _row_norms(fav["r"]))))
+            out["area_ratio"] = _ratio(float(np.add.reduce(0.5 * row_norms(fav["c"]))),
+                                       float(np.add.reduce(0.5 * row_norms(fav["r"]))))
         else:
             out["area_ratio"] = _ratio(_area(C, cc), _area(R, cr))
     if "length_ratio" in W:

@@ -89,6 +89,18 @@ def cross(u, v) -> np.ndarray:
     return out
 
 
+def row_norms(x) -> np.ndarray:
+    """``np.linalg.norm(x, axis=1)`` of a real ``(m, d)`` array, with its very operations (the same
+    bits) but without its argument checks, which cost more than the norms of a small mesh's rows.
+
+    Examples
+    --------
+    >>> row_norms(np.array([[3., 4], [0, 0]])).tolist()
+    [5.0, 0.0]
+    """
+    return np.sqrt(np.add.reduce(x * x, axis=1))
+
+
 def cross_norm(u, v) -> np.ndarray:
     """``|u x v|`` row by row in any dimension (the Gram determinant outside 3D).
 

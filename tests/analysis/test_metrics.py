@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from smoothcli.analysis import metrics as M
 from smoothcli.errors import ParameterError
-from smoothcli.mesh.geometry import lumped_mass
+from smoothcli.mesh.geometry import lumped_mass, row_norms
 from smoothcli.mesh.shape import Shape
 
 CUBE_V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1.0]])
@@ -481,6 +481,6 @@ def test_row_norms_and_means_are_numpys_to_the_bit():
     # compare() takes these shortcuts past numpy's argument checks, on every pair it measures
     rng = np.random.default_rng(11)
     for x in (rng.normal(size=(1000, 3)), rng.normal(size=(999, 2)) * 1e-150, np.abs(rng.normal(size=(7, 3))) * 1e150):
-        assert np.array_equal(M._row_norms(x), np.linalg.norm(x, axis=1))
+        assert np.array_equal(row_norms(x), np.linalg.norm(x, axis=1))
         d = np.linalg.norm(x, axis=1)
         assert M._avg(d) == float(d.mean()) and M._avg(d * d) == float(np.mean(d * d))
