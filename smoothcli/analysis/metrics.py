@@ -128,15 +128,35 @@ def _avg(x):
     return float(np.add.reduce(x) / len(x))
 
 
+def _centroid(V):
+    """``V.mean(axis=0)`` (numpy's sum, then the division), without its checks."""
+    return np.add.reduce(V, axis=0) / len(V)
+
+
+def _corners(V, triangles):
+    """The three corners of every triangle, each an ``(m, d)`` array: ``V[triangles[:, k]]``, gathered
+    by ``np.take`` (a third of fancy indexing's time on rows of three) into contiguous arrays."""
+    return tuple(np.take(V, triangles[:, k], axis=0) for k in range(3))
+
+
+def _nonzero_rows(x):
+    """``np.any(x != 0, axis=1)``, a column at a time (its loop over three values per row is slower)."""
+    ok = x[:, 0] != 0
+    for j in range(1, x.shape[1]):
+        ok |= x[:, j] != 0
+    return ok
+
+
 # --- sizes ----------------------------------------------------------------------------------------
 
 
-def _closed_volume(V, T, c):
-    """:func:`_volume` from the corners ``T = V[triangles]`` already gathered (the same bits)."""
+def _closed_volume(T, c, centre):
+    """:func:`_volume` from the corners ``T`` (:func:`_corners`) already gathered and the vertices'
+    ``centre`` (:func:`_centroid`): the same bits."""
     if not c.is_closed():
         return None
-    P = T - V.mean(axis=0)
-    return abs(float(np.einsum("ij,ij->i", P[:, 0], cross(P[:, 1], P[:, 2])).sum() / 6.0))
+    P0, P1, P2 = (t - centre for t in T)
+    return abs(float(np.einsum("ij,ij->i", P0, cross(P1, P2)).sum() / 6.0))
 
 
 def _volume(V, c):
@@ -263,8 +283,8 @@ def centroid(V) -> np.ndarray:
     return _as_V(V).mean(axis=0)
 
 
-def _mean_radius(V):
-    return _avg(row_norms(V - V.mean(axis=0)))
+def _mean_radius(V, centre=None):
+    return _avg(row_norms(V - (_centroid(V) if centre is None else centre)))
 
 
 def mean_radius(V) -> float:
@@ -335,7 +355,7 @@ def _face_angles(Vr, faces_r, Vc, faces_c, n=None, m=None):
         return None
     n = face_area_vectors(Vr, faces_r) if n is None else n
     m = face_area_vectors(Vc, faces_c) if m is None else m
-    ok = np.any(n != 0, axis=1) & np.any(m != 0, axis=1)
+    ok = _nonzero_rows(n) & _nonzero_rows(m)
     if not ok.all():
         if not ok.any():
             return None
@@ -472,7 +492,7 @@ def ev(V_reference, cells_reference, V_candidate, cells_candidate=None, *, index
 
 def _edge_ends(V, e):
     """The two ends of every edge ``e`` of ``V`` and the mean edge length (None without edges)."""
-    A, B = V[e[:, 0]], V[e[:, 1]]
+    A, B = np.take(V, e[:, 0], axis=0), np.take(V, e[:, 1], axis=0)
     return A, B, _avg(row_norms(B - A)) if len(e) else None
 
 
@@ -625,11 +645,15 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
     small = max(reference.n_faces, candidate.n_faces) <= _GATHER
     if small and _triangles_3d(reference) and _triangles_3d(candidate) and W & {*VOLUME_KEYS, "area_ratio",
                                                                                 *NORMAL_KEYS}:
-        corners = {"r": R[reference.faces], "c": C[candidate.faces]}
-        fav = {k: cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]) + 0.0 for k, T in corners.items()}  # + 0: no -0.0
+        corners = {"r": _corners(R, reference.faces), "c": _corners(C, candidate.faces)}
+        fav = {k: cross(T1 - T0, T2 - T0) + 0.0 for k, (T0, T1, T2) in corners.items()}  # + 0: no -0.0
+    # the vertex centroids, once each, for the volume (its origin), the radius and the centroid shift
+    centre = {}
+    if W & {*VOLUME_KEYS, "radius_ratio", "centroid_shift"} and len(R) and len(C):
+        centre = {"r": _centroid(R), "c": _centroid(C)}
     if W & set(VOLUME_KEYS):
         if corners:
-            vr, vc = (_closed_volume(X, T, c) for X, T, c in ((R, corners["r"], cr), (C, corners["c"], cc)))
+            vr, vc = (_closed_volume(corners[k], c, centre[k]) for k, c in (("r", cr), ("c", cc)))
         else:
             vr, vc = _volume(R, cr), _volume(C, cc)
         out["volume_reference"], out["volume_candidate"] = _times(vr, s, 3), _times(vc, s, 3)
@@ -645,9 +669,10 @@ def compare(reference, candidate, samples=DEFAULT_SAMPLES, *, keys=None) -> dict
     if "enclosed_area_ratio" in W and not cr.has_faces and not cc.has_faces:
         out["enclosed_area_ratio"] = _ratio(_enclosed_area(C, cc.segments), _enclosed_area(R, cr.segments))
     if "radius_ratio" in W:
-        out["radius_ratio"] = _ratio(_mean_radius(C), _mean_radius(R))
+        out["radius_ratio"] = _ratio(_mean_radius(C, centre.get("c")), _mean_radius(R, centre.get("r")))
     if "centroid_shift" in W:
-        out["centroid_shift"] = _times(float(np.linalg.norm(C.mean(axis=0) - R.mean(axis=0))), s)
+        shift = centre["c"] - centre["r"] if centre else C.mean(axis=0) - R.mean(axis=0)
+        out["centroid_shift"] = _times(float(np.linalg.norm(shift)), s)
     if "bbox_diagonal_ratio" in W:
         out["bbox_diagonal_ratio"] = _ratio(bbox_diagonal(C), bbox_diagonal(R))
     moved = [k for k in want if k.endswith(("_displacement", "_displacement_rel"))]

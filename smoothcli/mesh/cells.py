@@ -22,6 +22,17 @@ if TYPE_CHECKING:  # scipy is imported where it is used: small uniform jobs neve
     import scipy.sparse as sp
 
 
+def _split_keys(keys, n):
+    """The ``(k, 2)`` pairs ``(key // n, key % n)`` of non-negative int64 keys ``i * n + j``; the
+    remainder as ``key - (key // n) * n``: numpy's ``%`` on int64 is several times slower."""
+    out = np.empty((len(keys), 2), dtype=np.int64)
+    q = keys // n
+    out[:, 0] = q
+    np.subtract(keys, q * n, out=q)
+    out[:, 1] = q
+    return out
+
+
 class Cells:
     """Normalised connectivity: polygons grouped by arity, plus curve segments.
 
@@ -94,11 +105,17 @@ class Cells:
         if not len(keys):
             return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
         keys.sort()  # np.unique's sort and run lengths, without its overhead (keys is ours)
-        start = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
-        uniq, counts = keys[start], np.diff(np.append(start, len(keys)))
+        first = np.empty(len(keys), dtype=bool)
+        first[0] = True
+        np.not_equal(keys[1:], keys[:-1], out=first[1:])
+        start = np.flatnonzero(first)
+        del first
+        counts = np.empty(len(start), dtype=np.int64)
+        np.subtract(start[1:], start[:-1], out=counts[:-1])
+        counts[-1] = len(keys) - start[-1]
+        uniq = keys[start]
         del keys, start
-        edges = np.stack([uniq // self.n_vertices, uniq % self.n_vertices], axis=1)
-        return edges, counts
+        return _split_keys(uniq, self.n_vertices), counts
 
     def face_edges(self):
         """Unique undirected face sides ``(e, 2)`` and how many faces use each."""
@@ -113,7 +130,7 @@ class Cells:
             return fe
         allp = np.concatenate([fe, seg])
         keys = np.unique(allp[:, 0] * self.n_vertices + allp[:, 1])
-        return np.stack([keys // self.n_vertices, keys % self.n_vertices], axis=1)
+        return _split_keys(keys, self.n_vertices)
 
     def edges(self) -> np.ndarray:
         """Unique undirected edges ``(e, 2)`` with ``i < j``, sorted, of faces and segments."""

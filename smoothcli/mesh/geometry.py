@@ -49,7 +49,17 @@ def bbox_diagonal(V) -> float:
     3.0
     """
     V = as_vertices(V)
-    return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    return float(np.linalg.norm(_column_max(V) - _column_min(V)))
+
+
+# A column at a time: numpy's max and min along axis 0 of an (n, 3) array loop three values per row
+# (four times slower on a small mesh); the extremes, being exact, are the same.
+def _column_max(V):
+    return np.array([V[:, j].max() for j in range(V.shape[1])])
+
+
+def _column_min(V):
+    return np.array([V[:, j].min() for j in range(V.shape[1])])
 
 
 def degenerate(double_area, squared_sides) -> np.ndarray:
@@ -98,7 +108,15 @@ def row_norms(x) -> np.ndarray:
     >>> row_norms(np.array([[3., 4], [0, 0]])).tolist()
     [5.0, 0.0]
     """
-    return np.sqrt(np.add.reduce(x * x, axis=1))
+    x2 = x * x
+    if x2.shape[1] == 0:
+        return np.zeros(len(x2))
+    # np.add.reduce(x2, axis=1)'s sum, term by term in its order (left to right: the same bits, a
+    # test pins them), one column at a time: its loop over three values per row costs more
+    total = x2[:, 0].copy()
+    for j in range(1, x2.shape[1]):
+        total += x2[:, j]
+    return np.sqrt(total, out=total)
 
 
 def cross_norm(u, v) -> np.ndarray:
@@ -267,10 +285,11 @@ def unit_rows(N) -> np.ndarray:
     [[0.6, 0.8], [0.0, 0.0]]
     """
     N = np.array(N, dtype=np.float64)
-    length = np.sqrt((N * N).sum(axis=1))
+    length = row_norms(N)
     ok = length > 0
     if ok.all():  # the usual case, without the masked copies
-        N /= length[:, None]
+        for j in range(N.shape[1]):  # a column at a time: the same divisions, no broadcast loop
+            N[:, j] /= length
         return N
     N[ok] /= length[ok, None]
     N[~ok] = 0.0
@@ -398,10 +417,18 @@ def unit_scale(V) -> float:
     1.0
     """
     V = as_vertices(V)
-    if not len(V) or not np.isfinite(V).all():
+    if not len(V) or not V.shape[1]:
         return 1.0
-    half_extents = V.max(axis=0) / 2.0 - V.min(axis=0) / 2.0  # halves: no overflow at 1e308
-    return math.ldexp(1.0, scale_exponent(half_extents, always=True))
+    # each column's extremes (a NaN or an infinity among the coordinates shows in them), as floats:
+    # the scale of a small mesh costs a few numpy calls, not a dozen
+    half = 0.0
+    for j in range(V.shape[1]):
+        hi, lo = float(V[:, j].max()), float(V[:, j].min())
+        if not (math.isfinite(hi) and math.isfinite(lo)):
+            return 1.0
+        half = max(half, hi / 2.0 - lo / 2.0)  # halves: no overflow at 1e308
+    # 2^1024 is past float64: a half-extent over 2^1023 takes 2^1023 (coordinates then within +-4)
+    return math.ldexp(1.0, min(math.frexp(half)[1], 1023)) if half > 0 else 1.0
 
 
 def unit_scaled(V) -> np.ndarray:

@@ -484,3 +484,20 @@ def test_row_norms_and_means_are_numpys_to_the_bit():
         assert np.array_equal(row_norms(x), np.linalg.norm(x, axis=1))
         d = np.linalg.norm(x, axis=1)
         assert M._avg(d) == float(d.mean()) and M._avg(d * d) == float(np.mean(d * d))
+        assert np.array_equal(M._centroid(x), x.mean(axis=0))
+    V = rng.normal(size=(500, 3))
+    T = rng.integers(0, 500, size=(900, 3))
+    assert all(np.array_equal(a, V[T[:, k]]) and a.flags.c_contiguous for k, a in enumerate(M._corners(V, T)))
+    z = rng.normal(size=(900, 3))
+    z[rng.random((900, 3)) < 0.6] = 0.0  # rows with zeros in every pattern, some all zero
+    z[5] = [0.0, -0.0, np.nan]
+    assert np.array_equal(M._nonzero_rows(z), np.any(z != 0, axis=1)) and not M._nonzero_rows(z).all()
+
+
+def test_compare_near_the_largest_float():
+    # a half-extent over 2^1023 takes the scale 2^1023 (2^1024 is no float64): the figures still hold
+    V, F = icosphere(2)
+    ref = Shape(V * 1.7e308, F)
+    m = M.compare(ref, ref.with_vertices(V * 1.6e308), keys=["volume_ratio", "radius_ratio", "normal_error_deg"])
+    assert m["volume_ratio"] == pytest.approx((1.6 / 1.7) ** 3, rel=1e-12)
+    assert m["radius_ratio"] == pytest.approx(1.6 / 1.7, rel=1e-12) and m["normal_error_deg"] < 1e-9

@@ -52,3 +52,20 @@ def test_bad_indices_raise():
         as_cells(np.array([[0, 1, 5]]), 3)
     with pytest.raises(ParameterError, match="out of range"):
         as_cells(np.array([[0, -1, 2]]), 3)
+
+
+def test_face_edges_are_np_uniques_edges_and_counts():
+    # the keys' run lengths and their split (without numpy's int64 %, several times slower) must be
+    # exactly np.unique's sorted pairs and counts, on a mesh with repeated sides and one big index
+    rng = np.random.default_rng(3)
+    n = 3_000_000_000  # keys i * n + j beyond 2^62: the split must stay exact in int64
+    faces = rng.integers(0, 40, size=(300, 3))
+    faces[:5] += n - 41
+    faces = np.concatenate([faces, faces[:20, ::-1]])  # every side of these twice, either direction
+    c = as_cells(faces, n)
+    sides = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    sides = np.sort(sides[sides[:, 0] != sides[:, 1]], axis=1)
+    want, counts = np.unique(sides, axis=0, return_counts=True)
+    edges, got = c.face_edges()
+    assert np.array_equal(edges, want) and np.array_equal(got, counts) and edges.dtype == np.int64
+    assert np.array_equal(c.edges(), want)

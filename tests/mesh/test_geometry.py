@@ -90,3 +90,30 @@ def test_unit_scale_is_one_definition_of_the_power_of_two_scale():
         # scale_exponent scales by the largest magnitude (7.5 -> 2^3) and only beyond 2^±100 unless always
         assert geometry.scale_exponent(W, always=True) == 3 + e
         assert geometry.scale_exponent(W) == (3 + e if abs(e) > 100 else 0)
+
+
+def test_column_shortcuts_are_numpys_operations_to_the_bit():
+    # row_norms, unit_rows, bbox_diagonal and unit_scale run a column at a time (numpy's loops over
+    # three values per row are slower); they must give what numpy's row-wise forms give, bit for bit
+    from smoothcli.mesh import geometry
+
+    rng = np.random.default_rng(5)
+    wide = rng.normal(size=(4000, 3)) * np.exp(rng.normal(size=(4000, 3)) * 20)  # magnitudes over 1e+-26
+    for x in (wide, wide[:1], rng.normal(size=(999, 2)) * 1e-150, rng.normal(size=(50, 5)), np.zeros((3, 3))):
+        assert np.array_equal(geometry.row_norms(x), np.linalg.norm(x, axis=1))
+        assert np.array_equal(geometry.row_norms(x), np.sqrt(np.add.reduce(x * x, axis=1)))
+        length = np.sqrt((x * x).sum(axis=1))
+        want = np.where(length[:, None] > 0, x / np.where(length > 0, length, 1.0)[:, None], 0.0)
+        assert np.array_equal(geometry.unit_rows(x), want)
+        assert geometry.bbox_diagonal(x) == float(np.linalg.norm(x.max(axis=0) - x.min(axis=0)))
+        half = x.max(axis=0) / 2.0 - x.min(axis=0) / 2.0
+        assert geometry.unit_scale(x) == 2.0 ** geometry.scale_exponent(half, always=True)
+    assert geometry.row_norms(np.zeros((4, 0))).tolist() == [0.0] * 4
+    for bad in (np.nan, np.inf, -np.inf):  # not finite anywhere: the scale is 1
+        x = wide.copy()
+        x[17, 1] = bad
+        assert geometry.unit_scale(x) == 1.0
+    assert geometry.unit_scale(np.zeros((0, 3))) == 1.0 and geometry.unit_scale(np.ones((5, 3))) == 1.0
+    huge = np.array([[-1.7e308, 0.0], [1.7e308, 1.0]])  # half-extent 1.7e308 > 2^1023: 2^1024 is no float
+    assert geometry.unit_scale(huge) == 2.0 ** 1023
+    assert np.abs(huge / geometry.unit_scale(huge)).max() < 4
