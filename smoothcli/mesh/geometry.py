@@ -49,6 +49,8 @@ def bbox_diagonal(V) -> float:
     3.0
     """
     V = as_vertices(V)
+    if not V.size:  # numpy's own error for no coordinates
+        return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     return float(np.linalg.norm(_column_max(V) - _column_min(V)))
 
 
@@ -109,10 +111,11 @@ def row_norms(x) -> np.ndarray:
     [5.0, 0.0]
     """
     x2 = x * x
-    if x2.shape[1] == 0:
-        return np.zeros(len(x2))
-    # np.add.reduce(x2, axis=1)'s sum, term by term in its order (left to right: the same bits, a
-    # test pins them), one column at a time: its loop over three values per row costs more
+    if x2.dtype != np.float64 or not 0 < x2.shape[1] < 8:
+        return np.sqrt(np.add.reduce(x2, axis=1))
+    # np.add.reduce(x2, axis=1)'s sum term by term in its order, one column at a time (its loop over
+    # three values per row costs more): below 8 columns numpy adds a row left to right (from 8 on it
+    # adds pairwise, so those keep its own call); a test pins the bits
     total = x2[:, 0].copy()
     for j in range(1, x2.shape[1]):
         total += x2[:, j]

@@ -99,7 +99,10 @@ def test_column_shortcuts_are_numpys_operations_to_the_bit():
 
     rng = np.random.default_rng(5)
     wide = rng.normal(size=(4000, 3)) * np.exp(rng.normal(size=(4000, 3)) * 20)  # magnitudes over 1e+-26
-    for x in (wide, wide[:1], rng.normal(size=(999, 2)) * 1e-150, rng.normal(size=(50, 5)), np.zeros((3, 3))):
+    spread = rng.normal(size=(300, 12)) * np.exp(rng.normal(size=(300, 12)) * 20)
+    cases = (wide, wide[:1], rng.normal(size=(999, 2)) * 1e-150, rng.normal(size=(50, 5)), np.zeros((3, 3)),
+             spread[:, :7], spread[:, :8], spread, np.asfortranarray(wide), wide[::3, ::-1])
+    for x in cases:  # from 8 columns on numpy adds a row pairwise: row_norms must follow
         assert np.array_equal(geometry.row_norms(x), np.linalg.norm(x, axis=1))
         assert np.array_equal(geometry.row_norms(x), np.sqrt(np.add.reduce(x * x, axis=1)))
         length = np.sqrt((x * x).sum(axis=1))
@@ -109,6 +112,9 @@ def test_column_shortcuts_are_numpys_operations_to_the_bit():
         half = x.max(axis=0) / 2.0 - x.min(axis=0) / 2.0
         assert geometry.unit_scale(x) == 2.0 ** geometry.scale_exponent(half, always=True)
     assert geometry.row_norms(np.zeros((4, 0))).tolist() == [0.0] * 4
+    assert geometry.row_norms(np.array([[3, 4]])).tolist() == [5.0]  # integers too, as numpy's norm
+    with pytest.raises(ValueError):  # no coordinates: numpy's error, as before
+        geometry.bbox_diagonal(np.zeros((0, 0)))
     for bad in (np.nan, np.inf, -np.inf):  # not finite anywhere: the scale is 1
         x = wide.copy()
         x[17, 1] = bad
