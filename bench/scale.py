@@ -12,11 +12,17 @@ folder and removed at the end; `metrics` compares it with the clean torus.
 
 Each command runs once in its own process (`os.wait4` gives its CPU time and peak RSS). The time per
 pass of `taubin` and `laplacian` is the difference between a run of many passes and a run of one,
-divided by the passes between them, so reading, building and writing cancel out. The floor of a pass is
-the bytes it must move at the memory bandwidth of this machine: the uniform operator's int32 neighbour
-lists (6 per vertex here) and row starts, the positions read and the positions written; the bandwidth
-is that of a numpy copy of 512 MiB (a copy of B bytes moves 2B), best of five. The machine is shared:
-the load average is printed beside each figure. Benchmarks report; they never fail on a figure.
+divided by the passes between them, so reading, building and writing cancel out; each of the two runs
+is repeated (`--repeat`, interleaved) and the fastest of each taken, since on a shared machine one run's
+reading and writing of a 500 MB file vary by more than a second, more than ten passes take. The figure
+read is the other one: the same filter called in one process on the mesh read once, with its operator
+built once, timed iteration by iteration through its callback (no file in it): the fastest and the
+median pass over `--repeat` runs.
+The floor of a pass is the bytes it must move at the memory bandwidth of this machine: the uniform
+operator's int32 neighbour lists (6 per vertex here) and row starts, the positions read and the
+positions written; the bandwidth is that of a numpy copy of 512 MiB (a copy of B bytes moves 2B),
+best of five. The machine is shared: the load average is printed beside each figure. Benchmarks
+report; they never fail on a figure.
 """
 import argparse
 import json
@@ -69,6 +75,29 @@ print(json.dumps({"wall_s": round(time.perf_counter() - t0, 2), "cpu_s": round(u
 """
 
 
+# The passes alone, in one process: the library's filter on the mesh read once, with its operator built
+# once, run `repeat` times for MANY iterations with a callback after each; the times between callbacks
+# (the first iteration of each run left out: it touches fresh buffers) are the iterations' own, with no
+# file in them. Their fastest and their median are reported, per pass.
+PASSES_IN_PROCESS = """
+import json, sys, time
+import smoothcli
+from smoothcli.filters.common import reusable_operator
+from smoothcli.io import read_shape
+path, name, many, repeat, per_iteration = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+s = read_shape(path)
+W = reusable_operator(s.vertices, s.faces)
+f = getattr(smoothcli, name)
+laps = []
+for _ in range(repeat):
+    stamps = []
+    f(s.vertices, s.faces, iterations=many, operator=W, callback=lambda i, n: stamps.append(time.perf_counter()))
+    laps += [(b - a) / per_iteration for a, b in zip(stamps[:-1], stamps[1:])]
+laps.sort()
+print(json.dumps({"passes_timed": len(laps), "fastest_s": laps[0], "median_s": laps[len(laps) // 2]}))
+"""
+
+
 def run(args):
     """Wall s, CPU s, peak RSS (bytes), return code and the end of stderr of one process."""
     p = subprocess.run([sys.executable, "-c", LAUNCH, *args], capture_output=True, text=True, check=True)
@@ -80,7 +109,12 @@ def available(name):
     return p.returncode == 0
 
 
-def figures(n_vertices=10_000_000, commands=COMMANDS, log=print):
+def fastest(runs):
+    """The run of least wall time (ties: the first)."""
+    return min(runs, key=lambda r: r["wall_s"])
+
+
+def figures(n_vertices=10_000_000, commands=COMMANDS, log=print, repeat=3):
     exe = _exe()
     res = {"load_before": load(), "runs": []}
     bw = bandwidth()
@@ -113,13 +147,26 @@ def figures(n_vertices=10_000_000, commands=COMMANDS, log=print):
             r = {"command": " ".join(["smoothcli", *args]).replace(work, "$WORK"), "load": load(), **run([*exe, *args])}
             r["bytes_per_vertex"] = round(r["peak_rss_bytes"] / n, 1)
             if name in PASSES and r["rc"] == 0:
-                one = run([*exe, *args, "-n", "1"])
-                many = run([*exe, *args, "-n", str(MANY)])
+                ones, manys = [], []
+                for _ in range(max(1, repeat)):  # interleaved: a busy spell slows both kinds alike
+                    ones.append(run([*exe, *args, "-n", "1"]))
+                    manys.append(run([*exe, *args, "-n", str(MANY)]))
+                one, many = fastest(ones), fastest(manys)
                 passes = PASSES[name] * (MANY - 1)
                 per_pass = (many["wall_s"] - one["wall_s"]) / passes
-                r.update(pass_s=round(per_pass, 4), pass_over_floor=round(per_pass / res["floor_pass_s"], 2),
-                         pass_cpu_s=round((many["cpu_s"] - one["cpu_s"]) / passes, 4),
-                         pass_runs={"n1": one, f"n{MANY}": many, "load_after": load()})
+                r.update(commands_pass_s=round(per_pass, 4),
+                         commands_pass_over_floor=round(per_pass / res["floor_pass_s"], 2),
+                         commands_pass_cpu_s=round((many["cpu_s"] - one["cpu_s"]) / passes, 4),
+                         commands_runs={"n1": [x["wall_s"] for x in ones], f"n{MANY}": [x["wall_s"] for x in manys],
+                                        "load_after": load()})
+                p = subprocess.run([sys.executable, "-c", PASSES_IN_PROCESS, noisy, name, str(MANY), str(repeat),
+                                    str(PASSES[name])], capture_output=True, text=True, check=True)
+                inproc = json.loads(p.stdout)
+                r.update(pass_s=round(inproc["fastest_s"], 4),
+                         pass_over_floor=round(inproc["fastest_s"] / res["floor_pass_s"], 2),
+                         pass_median_s=round(inproc["median_s"], 4),
+                         pass_median_over_floor=round(inproc["median_s"] / res["floor_pass_s"], 2),
+                         passes_timed=inproc["passes_timed"], pass_load_after=load())
             res["runs"].append(r)
             log(json.dumps(r))
     res["load_after"] = load()
@@ -129,13 +176,16 @@ def figures(n_vertices=10_000_000, commands=COMMANDS, log=print):
 def markdown(res):
     lines = [f"{res['vertices']:,} vertices, {res['faces']:,} faces; memory bandwidth {res['bandwidth_GBps']} GB/s "
              f"(numpy copy), floor of a uniform pass {res['floor_pass_s']:.3f} s ({res['pass_bytes'] / 1e6:.0f} MB)",
-             "", "| command | seconds (wall / CPU) | peak RSS | B/vertex | pass s (x floor) | load |",
+             "", "| command | seconds (wall / CPU) | peak RSS | B/vertex | pass s (x floor): in process, fastest "
+             "and median; from the commands' times | load |",
              "|---|---|---|---|---|---|"]
     for r in res["runs"]:
         if "skipped" in r:
             lines.append(f"| {r['command']} | skipped: {r['skipped']} | | | | |")
             continue
-        ps = f"{r['pass_s']:.3f} ({r['pass_over_floor']}x)" if "pass_s" in r else ""
+        ps = (f"{r['pass_s']:.3f} ({r['pass_over_floor']}x), median {r['pass_median_s']:.3f} "
+              f"({r['pass_median_over_floor']}x); commands {r['commands_pass_s']:.3f} "
+              f"({r['commands_pass_over_floor']}x)") if "pass_s" in r else ""
         lines.append(f"| `{r['command']}` | {r['wall_s']} / {r['cpu_s']}{'' if r['rc'] == 0 else ' rc ' + str(r['rc'])}"
                      f" | {r['peak_rss_bytes'] / 2**30:.2f} GiB | {r['bytes_per_vertex']:.0f} | {ps} | {r['load']} |")
     return "\n".join(lines)
@@ -146,8 +196,10 @@ def main(argv=None):
     ap.add_argument("--vertices", type=float, default=1e7, help="vertex count of the torus grid")
     ap.add_argument("--commands", nargs="+", choices=COMMANDS, default=list(COMMANDS))
     ap.add_argument("--json", help="write the figures here as JSON")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each length for the per-pass figure (fastest taken)")
     args = ap.parse_args(argv)
-    res = figures(int(args.vertices), args.commands, log=lambda s: print(s, file=sys.stderr, flush=True))
+    res = figures(int(args.vertices), args.commands, log=lambda s: print(s, file=sys.stderr, flush=True),
+                  repeat=args.repeat)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=1)
