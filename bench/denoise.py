@@ -4,7 +4,9 @@ method with parameters from the mesh) against Taubin's default and the authors' 
 
     python bench/denoise.py                      # the four shared pairs, every method, the C++ reference
     python bench/denoise.py --quick              # fandisk and block only
-    python bench/denoise.py --big                # also a 1.3M-face icosphere: the time of each method
+    python bench/denoise.py --big                # also a 1.3M-face icosphere: the time of each method,
+                                                 # and of the C++ reference on the same mesh
+    python bench/denoise.py --big-only           # only that
 
 Each row: mean face-normal angle to the clean mesh, RMS angle, Ev over the mean edge length (Sun et al.
 2007's area-weighted vertex-to-surface distance), volume ratio and seconds. smoothcli's seconds are the
@@ -95,9 +97,20 @@ def run_pair(name, gdref, work, log):
     return rows
 
 
-def big_figures(log):
-    """Seconds of each method on a 1.3M-face icosphere with noise (parameters from the mesh), and Taubin's."""
-    from smoothcli import denoise, taubin
+def _gdref_seconds(gdref, method, path, work):
+    """The C++ reference's CPU seconds of ``method`` on the mesh at ``path`` (None if it failed)."""
+    out = os.path.join(work, f"big_{method}.obj")
+    p = subprocess.run([gdref, GDREF_NAMES[method], path, out], capture_output=True, text=True, timeout=3600)
+    line = p.stdout.strip().splitlines()[-1] if p.returncode == 0 and p.stdout.strip() else ""
+    cpu = dict(kv.split("=", 1) for kv in line.split() if "=" in kv).get("cpu_s")
+    return None if cpu is None else round(float(cpu), 2)
+
+
+def big_figures(log, gdref=None):
+    """Seconds of each method on a 1.3M-face icosphere with noise, with its parameters chosen from the
+    mesh (the default) and at the literature's fixed values (as the C++ code runs), Taubin's default,
+    and the C++ reference on the same mesh (its CPU seconds) when it is built."""
+    from smoothcli import Shape, denoise, taubin, write_shape
     from smoothcli.analysis.noise import add_noise
     from smoothcli.samples import icosphere
 
@@ -105,15 +118,41 @@ def big_figures(log):
     N = add_noise(V, F)
     out = {"faces": len(F), "taubin": round(timed(lambda: taubin(N, F))[1], 2)}
     for method in METHODS:
-        out[method] = round(timed(lambda m=method: denoise(N, F, m))[1], 2)
-        log(f"  1.3M faces {method}: {out[method]} s")
+        row = {d: round(timed(lambda m=method, d=d: denoise(N, F, m, defaults=d))[1], 2)
+               for d in ("mesh", "literature")}
+        out[method] = row
+        log(f"  1.3M faces {method}: {row}")
+    if gdref is not None:
+        with tempfile.TemporaryDirectory(prefix="smoothcli-denoise-big-") as work:
+            path = os.path.join(work, "big.obj")
+            write_shape(Shape(N, F), path)
+            for method in METHODS:
+                out[method]["C++"] = _gdref_seconds(gdref, method, path, work)
+                log(f"  1.3M faces {method} (C++): {out[method]['C++']} s")
     return out
 
 
+def big_table(big):
+    """The 1.3M-face figures: seconds per method and their ratio to the C++ reference's."""
+    lines = [f"{big['faces']:,} faces, Taubin's default {big['taubin']} s", "",
+             "| method | parameters from the mesh | literature parameters | C++ (literature) "
+             "| C++ / smoothcli (literature) |",
+             "|---|--:|--:|--:|--:|"]
+    for method in METHODS:
+        r = big[method]
+        cpp = r.get("C++")
+        ratio = f"{cpp / r['literature']:.2f}x" if cpp and r["literature"] else ""
+        cpp_s = "" if cpp is None else f"{cpp} s"
+        lines.append(f"| {method} | {r['mesh']} s | {r['literature']} s | {cpp_s} | {ratio} |")
+    return "\n".join(lines)
+
+
 def run(names=None, big=False, log=lambda s: None):
-    """Every pair in ``names`` (default all that are present); None when the shared meshes are absent."""
-    names = [n for n in (names or PAIRS) if os.path.exists(os.path.join(MESHES, f"{n}_gd_clean.obj"))]
-    if not names:
+    """Every pair in ``names`` (default all that are present; none: ``names=()``); None when there is
+    nothing to run (the shared meshes are absent and no ``big``)."""
+    names = [n for n in (PAIRS if names is None else names)
+             if os.path.exists(os.path.join(MESHES, f"{n}_gd_clean.obj"))]
+    if not names and not big:
         log("denoise figures skipped: the shared pairs are not here (../shared/meshes)")
         return None
     from smoothcli.filters.denoising.engine import warm_up
@@ -126,7 +165,7 @@ def run(names=None, big=False, log=lambda s: None):
         for name in names:
             result["rows"].append(run_pair(name, gdref, work, log))
     if big:
-        result["big"] = big_figures(log)
+        result["big"] = big_figures(log, gdref)
     result["load_after"] = round(os.getloadavg()[0], 2)
     return result
 
@@ -142,6 +181,8 @@ def table(result):
             cells.append("" if f is None else f"{f['normal_error_deg']:.2f}° / {f['normal_error_rms_deg']:.1f}° / "
                          f"{f['ev_edge']:.3f} / {f['seconds']:.2f} s")
         lines.append(f"| {row['pair']} | " + " | ".join(cells) + " |")
+    if result.get("big"):
+        lines += ["", big_table(result["big"])]
     lines.append(f"\nload average {result['load_before']} before, {result['load_after']} after")
     return "\n".join(lines)
 
@@ -150,11 +191,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fandisk and block only")
     ap.add_argument("--big", action="store_true", help="also time every method on a 1.3M-face icosphere")
+    ap.add_argument("--big-only", action="store_true", help="only the 1.3M-face icosphere (no pairs)")
     ap.add_argument("--pairs", nargs="+", choices=sorted(PAIRS))
     ap.add_argument("--out", help="write the figures as JSON here")
     args = ap.parse_args(argv)
-    names = args.pairs or (QUICK_PAIRS if args.quick else list(PAIRS))
-    result = run(names, args.big, lambda s: print(s, file=sys.stderr, flush=True))
+    names = () if args.big_only else args.pairs or (QUICK_PAIRS if args.quick else list(PAIRS))
+    result = run(names, args.big or args.big_only, lambda s: print(s, file=sys.stderr, flush=True))
     if result is not None:
         print(table(result))
         if args.out:

@@ -821,8 +821,9 @@ def patch_consistency(normals, areas, patches, inner_edges, pairs, backend=None,
     be = _backend_for(backend, m)
     k = be.kernel("patch_consistency")
     if k is not None:
-        H, M = np.empty(m), np.empty((m, 3))
-        k(pptr, pidx, eptr, eidx, pairs, N, A, H, M)
+        H, M, saliency = np.empty(m), np.empty((m, 3)), np.empty(len(pairs))
+        be.kernel("side_saliency")(np.ascontiguousarray(pairs), N, saliency)
+        k(pptr, pidx, eptr, eidx, saliency, N, A, H, M)
         return H, M
     big = _patch_max_difference(pptr, pidx, N, patch_pairs)
     M = _unit_rows(_row_sums(pptr, A[pidx], N, pidx))
@@ -936,7 +937,7 @@ def vertex_update(V, topo: FaceTopology, normals, iterations, moving=None, backe
     k = be.kernel("vertex_iterations")
     if k is not None:
         return k(topo.corner_ptr, topo.corners, topo.vertex_ptr, topo.vertex_faces, N, move, int(iterations), X,
-                 np.empty_like(X), np.empty(topo.n_faces))
+                 np.empty_like(X), np.empty(topo.n_faces), topo.triangles_only)
     owner = topo.corner_faces
     Nc = N[owner]
     rows = np.flatnonzero(move)

@@ -289,13 +289,22 @@ spatial_weights, spatial_weights_serial = _compile(_spatial_weights)
 
 
 
-def _vertex_iterations(cptr, cidx, vfptr, vfidx, N, move, iterations, X, Y, plane):
+def _vertex_iterations(cptr, cidx, vfptr, vfidx, N, move, iterations, X, Y, plane, triangles):
     """``iterations`` vertex updates (Sun et al. 2007, eq. 7), ping-ponging between X and Y; returns
     the array that holds the result. Written as x_i + 1/|F_i| sum_f n_f (d_f - n_f . x_i) with the
-    plane offsets d_f = n_f . c_f (one number per face and iteration, instead of a centroid)."""
+    plane offsets d_f = n_f . c_f (one number per face and iteration, instead of a centroid).
+    ``triangles``: every face has 3 corners, read without their ranges (the same sums in the same
+    order; a quarter less time)."""
     n_faces = len(cptr) - 1
     for _ in range(iterations):
         for f in prange(n_faces):
+            if triangles:
+                u, v, w = cidx[3 * f], cidx[3 * f + 1], cidx[3 * f + 2]
+                s0 = 0.0 + X[u, 0] + X[v, 0] + X[w, 0]
+                s1 = 0.0 + X[u, 1] + X[v, 1] + X[w, 1]
+                s2 = 0.0 + X[u, 2] + X[v, 2] + X[w, 2]
+                plane[f] = (N[f, 0] * s0 + N[f, 1] * s1 + N[f, 2] * s2) / 3
+                continue
             a, b = cptr[f], cptr[f + 1]
             s0 = s1 = s2 = 0.0
             for c in range(a, b):
@@ -379,10 +388,22 @@ def _sun_pass(ptr, idx, N, threshold, out):
 sun_pass, sun_pass_serial = _compile(_sun_pass)
 
 
-def _patch_consistency(pptr, pidx, eptr, eidx, pairs, N, A, H, M):
+def _side_saliency(pairs, N, out):
+    """|n_p - n_q| of each pair of side-sharing faces: once per side, not once per patch that holds it
+    (a side is inner to about ten patches)."""
+    for e in prange(len(pairs)):
+        p, q = pairs[e, 0], pairs[e, 1]
+        d0, d1, d2 = N[p, 0] - N[q, 0], N[p, 1] - N[q, 1], N[p, 2] - N[q, 2]
+        out[e] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+
+
+side_saliency, side_saliency_serial = _compile(_side_saliency)
+
+
+def _patch_consistency(pptr, pidx, eptr, eidx, saliency, N, A, H, M):
     """Zhang et al. 2015 eq. 3 per patch: H = (largest normal difference) x (largest inner-edge
     saliency) / (sum of inner-edge saliencies + 1e-9), inf without inner edges; and the patch's
-    area-weighted mean normal M."""
+    area-weighted mean normal M (``saliency`` from :func:`_side_saliency`)."""
     for g in prange(len(pptr) - 1):
         lo, hi = pptr[g], pptr[g + 1]
         big = -1.0
@@ -403,10 +424,7 @@ def _patch_consistency(pptr, pidx, eptr, eidx, pairs, N, A, H, M):
         _unit(s0, s1, s2, M, g)
         top, total = -1.0, 0.0
         for t in range(eptr[g], eptr[g + 1]):
-            e = eidx[t]
-            p, q = pairs[e, 0], pairs[e, 1]
-            d0, d1, d2 = N[p, 0] - N[q, 0], N[p, 1] - N[q, 1], N[p, 2] - N[q, 2]
-            tv = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            tv = saliency[eidx[t]]
             total += tv
             if tv > top:
                 top = tv
