@@ -408,8 +408,10 @@ def _topology(ptr, corners, n, backend):
     return FaceTopology(n, m, ptr, corners, vertex_ptr, vertex_faces, pairs, pair_ptr, pair_ids, boundary)
 
 
-def _build_rows(backend, kernel, n_rows, *args, boundary=None):
-    """Run a count-then-fill neighbourhood kernel: ``(ptr, idx)``."""
+def _build_rows(backend, kernel, n_rows, *args, boundary=None, below=None):
+    """Run a count-then-fill neighbourhood kernel: ``(ptr, idx)``; ``idx`` is int32 when its values
+    are known to lie ``below`` 2^31 (half the bytes for the per-iteration kernels to stream), else
+    int64."""
     k = backend.kernel(kernel)
     counts = np.zeros(n_rows, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int64)
@@ -418,7 +420,7 @@ def _build_rows(backend, kernel, n_rows, *args, boundary=None):
     k(*head, counts, dummy, dummy, False, *extra)
     ptr = np.zeros(n_rows + 1, dtype=np.int64)
     np.cumsum(counts, out=ptr[1:])
-    idx = np.empty(ptr[-1], dtype=np.int64)
+    idx = np.empty(ptr[-1], dtype=np.int32 if below is not None and below <= 2 ** 31 else np.int64)
     k(*head, counts, ptr, idx, True, *extra)
     return ptr, idx
 
@@ -458,7 +460,7 @@ def ring_neighbourhoods(topo: FaceTopology, include_self=True, backend=None):
     be = _backend_for(backend, topo.n_faces)
     if be.module is not None:
         return _build_rows(be, "ring_rows", topo.n_faces, topo.corner_ptr, topo.corners, topo.vertex_ptr,
-                           topo.vertex_faces, bool(include_self))
+                           topo.vertex_faces, bool(include_self), below=topo.n_faces)
     m = topo.n_faces
     deg = np.diff(topo.vertex_ptr)[topo.corners]
     f = np.repeat(topo.corner_faces, deg)
@@ -505,7 +507,7 @@ def radius_neighbourhoods(topo: FaceTopology, centroids, radius, rings=None, bac
     rptr, ridx = rings
     r2 = float(radius) ** 2
     if be.module is not None:
-        return _build_rows(be, "radius_rows", topo.n_faces, rptr, ridx, C, r2)
+        return _build_rows(be, "radius_rows", topo.n_faces, rptr, ridx, C, r2, below=topo.n_faces)
     m = topo.n_faces
     start = np.arange(m, dtype=np.int64)
     found = [start * (m + 1)]  # keys f * m + g
@@ -552,7 +554,8 @@ def patch_inner_edges(topo: FaceTopology, patches, backend=None):
     pptr, pidx = patches
     if be.module is not None:
         return _build_rows(be, "inner_edge_rows", topo.n_faces, pptr, pidx, topo.pair_ptr, topo.pair_ids,
-                           topo.pairs)
+                           topo.pairs, below=len(topo.pairs))
+    pidx = np.asarray(pidx, dtype=np.int64)  # keys f * m + g below: no int32 products
     m = topo.n_faces
     E = topo.pairs
     if not len(E):
