@@ -4,8 +4,8 @@ method with parameters from the mesh) against Taubin's default and the authors' 
 
     python bench/denoise.py                      # the four shared pairs, every method, the C++ reference
     python bench/denoise.py --quick              # fandisk and block only
-    python bench/denoise.py --big                # also a 1.3M-face icosphere: the time of each method,
-                                                 # and of the C++ reference on the same mesh
+    python bench/denoise.py --big                # also a 1.31M-face icosphere and a 1.00M-face torus: the
+                                                 # time of each method, and of the C++ reference on them
     python bench/denoise.py --big-only           # only that
 
 Each row: mean face-normal angle to the clean mesh, RMS angle, Ev over the mean edge length (Sun et al.
@@ -106,44 +106,55 @@ def _gdref_seconds(gdref, method, path, work):
     return None if cpu is None else round(float(cpu), 2)
 
 
+def big_meshes():
+    """The big meshes: a 1.31M-face icosphere and a 1.00M-face torus (1250 x 400 grid), each with
+    Gaussian noise along the normals of 0.2 mean edge lengths."""
+    import numpy as np
+
+    from smoothcli.samples import icosphere, torus_grid
+
+    yield "icosphere", icosphere(8)
+    yield "torus", torus_grid(np.linspace(0.0, 2.0 * np.pi, 1250, endpoint=False), 400)
+
+
 def big_figures(log, gdref=None):
-    """Seconds of each method on a 1.3M-face icosphere with noise, with its parameters chosen from the
-    mesh (the default) and at the literature's fixed values (as the C++ code runs), Taubin's default,
-    and the C++ reference on the same mesh (its CPU seconds) when it is built."""
+    """Seconds of each method on each of :func:`big_meshes`, with its parameters chosen from the mesh
+    (the default) and at the literature's fixed values (as the C++ code runs), Taubin's default, and
+    the C++ reference on the same mesh (its CPU seconds) when it is built."""
     from smoothcli import Shape, denoise, taubin, write_shape
     from smoothcli.analysis.noise import add_noise
-    from smoothcli.samples import icosphere
 
-    V, F = icosphere(8)
-    N = add_noise(V, F)
-    out = {"faces": len(F), "taubin": round(timed(lambda: taubin(N, F))[1], 2)}
-    for method in METHODS:
-        row = {d: round(timed(lambda m=method, d=d: denoise(N, F, m, defaults=d))[1], 2)
-               for d in ("mesh", "literature")}
-        out[method] = row
-        log(f"  1.3M faces {method}: {row}")
-    if gdref is not None:
-        with tempfile.TemporaryDirectory(prefix="smoothcli-denoise-big-") as work:
-            path = os.path.join(work, "big.obj")
-            write_shape(Shape(N, F), path)
-            for method in METHODS:
-                out[method]["C++"] = _gdref_seconds(gdref, method, path, work)
-                log(f"  1.3M faces {method} (C++): {out[method]['C++']} s")
-    return out
+    rows = []
+    for name, (V, F) in big_meshes():
+        N = add_noise(V, F)
+        out = {"mesh": name, "faces": len(F), "taubin": round(timed(lambda N=N, F=F: taubin(N, F))[1], 2)}
+        for method in METHODS:
+            out[method] = {d: round(timed(lambda m=method, d=d, N=N, F=F: denoise(N, F, m, defaults=d))[1], 2)
+                           for d in ("mesh", "literature")}
+            log(f"  {name} {method}: {out[method]}")
+        if gdref is not None:
+            with tempfile.TemporaryDirectory(prefix="smoothcli-denoise-big-") as work:
+                path = os.path.join(work, "big.obj")
+                write_shape(Shape(N, F), path)
+                for method in METHODS:
+                    out[method]["C++"] = _gdref_seconds(gdref, method, path, work)
+                    log(f"  {name} {method} (C++): {out[method]['C++']} s")
+        rows.append(out)
+    return rows
 
 
 def big_table(big):
-    """The 1.3M-face figures: seconds per method and their ratio to the C++ reference's."""
-    lines = [f"{big['faces']:,} faces, Taubin's default {big['taubin']} s", "",
-             "| method | parameters from the mesh | literature parameters | C++ (literature) "
-             "| C++ / smoothcli (literature) |",
-             "|---|--:|--:|--:|--:|"]
-    for method in METHODS:
-        r = big[method]
-        cpp = r.get("C++")
-        ratio = f"{cpp / r['literature']:.2f}x" if cpp and r["literature"] else ""
-        cpp_s = "" if cpp is None else f"{cpp} s"
-        lines.append(f"| {method} | {r['mesh']} s | {r['literature']} s | {cpp_s} | {ratio} |")
+    """The big meshes' figures: seconds per method and the C++ reference's ratio to smoothcli's."""
+    lines = ["| mesh | method | parameters from the mesh | literature parameters | C++ (literature) "
+             "| C++ / smoothcli (literature) |", "|---|---|--:|--:|--:|--:|"]
+    for row in big:
+        lines.append(f"| {row['mesh']}, {row['faces']:,} faces | Taubin (default) | {row['taubin']} s | | | |")
+        for method in METHODS:
+            r = row[method]
+            cpp = r.get("C++")
+            ratio = f"{cpp / r['literature']:.2f}x" if cpp and r["literature"] else ""
+            cpp_s = "" if cpp is None else f"{cpp} s"
+            lines.append(f"| | {method} | {r['mesh']} s | {r['literature']} s | {cpp_s} | {ratio} |")
     return "\n".join(lines)
 
 
@@ -190,8 +201,9 @@ def table(result):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fandisk and block only")
-    ap.add_argument("--big", action="store_true", help="also time every method on a 1.3M-face icosphere")
-    ap.add_argument("--big-only", action="store_true", help="only the 1.3M-face icosphere (no pairs)")
+    ap.add_argument("--big", action="store_true",
+                    help="also time every method on a 1.31M-face icosphere and a 1.00M-face torus")
+    ap.add_argument("--big-only", action="store_true", help="only the big meshes (no pairs)")
     ap.add_argument("--pairs", nargs="+", choices=sorted(PAIRS))
     ap.add_argument("--out", help="write the figures as JSON here")
     args = ap.parse_args(argv)
