@@ -86,24 +86,46 @@ def _random_unit(rng, n, d):
     return out
 
 
+def _dot_rows(a, b):
+    """Row-wise dot products, one column at a time in a fixed order (einsum's and BLAS's sums follow
+    the CPU's vector width: the noise would then depend on the machine in the last bit)."""
+    out = a[:, 0] * b[:, 0]
+    for k in range(1, a.shape[1]):
+        out = out + a[:, k] * b[:, k]
+    return out
+
+
 def _curve_tangents(V, segments):
     """Unit tangent at each vertex from the segments touching it, or zero where there is none.
 
-    The tangent is the principal axis of sum(t t^T) over the unit directions t of the vertex's
-    segments, so it does not depend on how the segments are oriented."""
+    The sum of the unit directions t of the vertex's segments, each turned to agree with the first
+    one's (t . t_first >= 0), normalised: for one or two segments the principal axis of sum(t t^T),
+    exactly, so it does not depend on how the segments are oriented (up to the sign, which the
+    normal-plane directions of :func:`_directions` do not see in 3D). Elementwise arithmetic only:
+    the same bits on every machine (an eigen-solver's follow its LAPACK build and CPU).
+
+    Examples
+    --------
+    >>> V = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]])
+    >>> np.round(_curve_tangents(V, np.array([[0, 1], [2, 1]])), 4).tolist()  # the last one as 2 -> 1 runs
+    [[1.0, 0.0], [0.9239, 0.3827], [-0.7071, -0.7071]]
+    """
     n, d = V.shape
     seg = segments[segments[:, 0] != segments[:, 1]]
     t = V[seg[:, 1]] - V[seg[:, 0]]
-    length = np.linalg.norm(t, axis=1, keepdims=True)
+    length = np.sqrt(_dot_rows(t, t))[:, None]
     t = np.divide(t, length, out=np.zeros_like(t), where=length > 0)
-    outer = t[:, :, None] * t[:, None, :]
-    S = np.zeros((n, d, d))
-    np.add.at(S, seg[:, 0], outer)
-    np.add.at(S, seg[:, 1], outer)
-    _, vecs = np.linalg.eigh(S)
-    tangent = vecs[:, :, -1]  # eigenvector of the largest eigenvalue
-    tangent[np.abs(S).sum(axis=(1, 2)) == 0] = 0.0
-    return tangent
+    ends = np.concatenate([seg[:, 0], seg[:, 1]])
+    dirs = np.concatenate([t, t])
+    first = np.zeros((n, d))
+    order = np.argsort(ends, kind="stable")
+    starts = order[np.flatnonzero(np.r_[True, np.diff(ends[order]) != 0])] if len(ends) else order
+    first[ends[starts]] = dirs[starts]
+    sign = np.where(_dot_rows(dirs, first[ends]) < 0, -1.0, 1.0)
+    tangent = np.zeros((n, d))
+    np.add.at(tangent, ends, sign[:, None] * dirs)  # in segment order: a fixed order of sums
+    norm = np.sqrt(_dot_rows(tangent, tangent))[:, None]
+    return np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
 
 
 def _directions(V, c, direction, rng):
@@ -126,13 +148,13 @@ def _directions(V, c, direction, rng):
         have = np.linalg.norm(out, axis=1) > 0
     if c.has_segments:
         tangent = _curve_tangents(V, c.segments)
-        on_curve = (np.linalg.norm(tangent, axis=1) > 0) & ~have
+        on_curve = np.any(tangent != 0, axis=1) & ~have
         if d == 2:
             normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
         else:
             # a random direction in the normal (hyper)plane: project the tangent out of a random one
-            normal = rand - np.einsum("ij,ij->i", rand, tangent)[:, None] * tangent
-            norm = np.linalg.norm(normal, axis=1, keepdims=True)
+            normal = rand - _dot_rows(rand, tangent)[:, None] * tangent
+            norm = np.sqrt(_dot_rows(normal, normal))[:, None]
             normal = np.divide(normal, norm, out=np.zeros_like(normal), where=norm > 1e-12)
             on_curve &= norm[:, 0] > 1e-12
         out[on_curve] = normal[on_curve]
