@@ -100,7 +100,10 @@ def run_pair(name, gdref, work, log):
 def _gdref_seconds(gdref, method, path, work):
     """The C++ reference's CPU seconds of ``method`` on the mesh at ``path`` (None if it failed)."""
     out = os.path.join(work, f"big_{method}.obj")
-    p = subprocess.run([gdref, GDREF_NAMES[method], path, out], capture_output=True, text=True, timeout=3600)
+    try:
+        p = subprocess.run([gdref, GDREF_NAMES[method], path, out], capture_output=True, text=True, timeout=3600)
+    except (subprocess.SubprocessError, OSError):
+        return None
     line = p.stdout.strip().splitlines()[-1] if p.returncode == 0 and p.stdout.strip() else ""
     cpu = dict(kv.split("=", 1) for kv in line.split() if "=" in kv).get("cpu_s")
     return None if cpu is None else round(float(cpu), 2)
@@ -184,7 +187,7 @@ def run(names=None, big=False, log=lambda s: None):
 def table(result):
     """The figures as a markdown table: mean / RMS normal error, Ev over the mean edge length, seconds."""
     cols = ["taubin"] + [c for m in METHODS for c in (m, f"{m} (C++)")]
-    lines = ["| pair | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    lines = ["| pair | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"] if result["rows"] else []
     for row in result["rows"]:
         cells = []
         for c in cols:
@@ -203,7 +206,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fandisk and block only")
     ap.add_argument("--big", action="store_true",
                     help="also time every method on a 1.31M-face icosphere and a 1.00M-face torus")
-    ap.add_argument("--big-only", action="store_true", help="only the big meshes (no pairs)")
+    ap.add_argument("--big-only", action="store_true",
+                    help="only the big meshes (no pairs: --quick and --pairs do not apply)")
     ap.add_argument("--pairs", nargs="+", choices=sorted(PAIRS))
     ap.add_argument("--out", help="write the figures as JSON here")
     args = ap.parse_args(argv)

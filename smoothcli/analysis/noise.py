@@ -98,11 +98,12 @@ def _dot_rows(a, b):
 def _curve_tangents(V, segments):
     """Unit tangent at each vertex from the segments touching it, or zero where there is none.
 
-    The sum of the unit directions t of the vertex's segments, each turned to agree with the first
-    one's (t . t_first >= 0), normalised: for one or two segments the principal axis of sum(t t^T),
-    exactly, so it does not depend on how the segments are oriented (up to the sign, which the
-    normal-plane directions of :func:`_directions` do not see in 3D). Elementwise arithmetic only:
-    the same bits on every machine (an eigen-solver's follow its LAPACK build and CPU).
+    The sum of the unit directions t of the vertex's segments of nonzero length, each turned to agree
+    with a reference one's (t . t_ref >= 0; the reference: the segment to the neighbour of least
+    index), normalised: for one or two segments the principal axis of sum(t t^T), exactly. It does
+    not depend on how the segments are oriented or listed (up to the sign, which the normal-plane
+    directions of :func:`_directions` do not see in 3D). Elementwise arithmetic only: the same bits
+    on every machine (an eigen-solver's follow its LAPACK build and CPU).
 
     Examples
     --------
@@ -113,15 +114,16 @@ def _curve_tangents(V, segments):
     n, d = V.shape
     seg = segments[segments[:, 0] != segments[:, 1]]
     t = V[seg[:, 1]] - V[seg[:, 0]]
-    length = np.sqrt(_dot_rows(t, t))[:, None]
-    t = np.divide(t, length, out=np.zeros_like(t), where=length > 0)
+    length = np.sqrt(_dot_rows(t, t))
+    seg, t = seg[length > 0], t[length > 0] / length[length > 0, None]  # a point twice has no direction
     ends = np.concatenate([seg[:, 0], seg[:, 1]])
+    others = np.concatenate([seg[:, 1], seg[:, 0]])
     dirs = np.concatenate([t, t])
-    first = np.zeros((n, d))
-    order = np.argsort(ends, kind="stable")
+    ref = np.zeros((n, d))
+    order = np.lexsort((others, ends))  # by vertex, then by neighbour: the first is the reference
     starts = order[np.flatnonzero(np.r_[True, np.diff(ends[order]) != 0])] if len(ends) else order
-    first[ends[starts]] = dirs[starts]
-    sign = np.where(_dot_rows(dirs, first[ends]) < 0, -1.0, 1.0)
+    ref[ends[starts]] = dirs[starts]
+    sign = np.where(_dot_rows(dirs, ref[ends]) < 0, -1.0, 1.0)
     tangent = np.zeros((n, d))
     np.add.at(tangent, ends, sign[:, None] * dirs)  # in segment order: a fixed order of sums
     norm = np.sqrt(_dot_rows(tangent, tangent))[:, None]

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from smoothcli.analysis.noise import add_noise, noise_scale, noise_shape
+from smoothcli.analysis.noise import _curve_tangents, add_noise, noise_scale, noise_shape
 from smoothcli.errors import ParameterError
 from smoothcli.mesh.geometry import mean_edge_length, vertex_normals
 from smoothcli.mesh.shape import Shape
@@ -152,6 +152,50 @@ def test_curve_orientation_does_not_matter():
     a = add_noise(P, seg, seed=1) - P
     b = add_noise(P, flipped, seed=1) - P
     np.testing.assert_allclose(a, b, atol=1e-15)
+
+
+def _principal_axis(t):
+    """The eigenvector of the largest eigenvalue of sum(t t^T) of unit directions t (the old definition)."""
+    return np.linalg.eigh(np.einsum("ki,kj->ij", t, t))[1][:, -1]
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_curve_tangent_of_two_segments_is_their_principal_axis(d):
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        V = rng.normal(size=(3, d))
+        T = _curve_tangents(V, np.array([[0, 1], [1, 2]]))
+        t = np.array([V[1] - V[0], V[2] - V[1]])
+        axis = _principal_axis(t / np.linalg.norm(t, axis=1, keepdims=True))
+        assert abs(abs(T[1] @ axis) - 1) < 1e-12  # the same line, either sign
+        assert np.allclose(np.abs(T[0]), np.abs(t[0]) / np.linalg.norm(t[0]))  # an end: its one segment
+
+
+def test_curve_tangent_ignores_orientation_order_and_points_given_twice():
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0.1, 0], [1, 1, 0.3], [1, 0, 0]])  # 4 lies on 1
+    seg = np.array([[0, 1], [1, 2], [1, 3], [4, 1]])  # a junction at 1, and a segment of length 0
+    T = _curve_tangents(V, seg)
+    for other in (seg[::-1], seg[:, ::-1], seg[[2, 0, 3, 1]]):
+        assert np.allclose(np.abs(_curve_tangents(V, other)), np.abs(T), atol=1e-15)
+    assert np.all(T[4] == 0)  # no direction at a point whose one segment has no length
+    line = _curve_tangents(V[:3], np.array([[2, 1], [0, 1]]))  # the zero segment does not change 1's tangent
+    assert np.allclose(np.abs(_curve_tangents(V[[0, 1, 2, 1]], np.array([[3, 1], [0, 1], [1, 2]]))[1]),
+                       np.abs(line[1]), atol=1e-15)
+
+
+def test_curve_noise_needs_no_eigen_solver(monkeypatch):
+    """Elementwise arithmetic only: LAPACK's eigen-solvers give different last bits on other CPUs, and
+    the committed samples must regenerate byte for byte everywhere."""
+    P, line = helix(60)
+    seg = np.stack([line[:-1], line[1:]], axis=1)
+    expected = add_noise(P, seg, seed=3)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the curve noise called an eigen-solver")
+
+    monkeypatch.setattr(np.linalg, "eigh", refuse)
+    monkeypatch.setattr(np.linalg, "eig", refuse)
+    assert np.array_equal(add_noise(P, seg, seed=3), expected)
 
 
 def test_2d_curve_normal_noise_is_in_plane_normal():

@@ -414,13 +414,14 @@ def _build_rows(backend, kernel, n_rows, *args, boundary=None, below=None):
     int64."""
     k = backend.kernel(kernel)
     counts = np.zeros(n_rows, dtype=np.int64)
-    dummy = np.zeros(1, dtype=np.int64)
+    dtype = np.int32 if below is not None and below <= 2 ** 31 else np.int64
+    no_ptr, no_idx = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=dtype)  # the fill pass's types: one signature
     extra = () if boundary is None else (boundary,)
     head = args if boundary is not None else args + (backend.blocks(n_rows),)
-    k(*head, counts, dummy, dummy, False, *extra)
+    k(*head, counts, no_ptr, no_idx, False, *extra)
     ptr = np.zeros(n_rows + 1, dtype=np.int64)
     np.cumsum(counts, out=ptr[1:])
-    idx = np.empty(ptr[-1], dtype=np.int32 if below is not None and below <= 2 ** 31 else np.int64)
+    idx = np.empty(ptr[-1], dtype=dtype)
     k(*head, counts, ptr, idx, True, *extra)
     return ptr, idx
 
