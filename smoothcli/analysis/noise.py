@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from smoothcli.errors import ParameterError
+from smoothcli.mesh.geometry import row_norms
 
 DISTRIBUTIONS = ("gaussian", "uniform", "impulsive")
 DIRECTIONS = ("normal", "random")
@@ -88,7 +89,8 @@ def _random_unit(rng, n, d):
 
 def _dot_rows(a, b):
     """Row-wise dot products, one column at a time in a fixed order (einsum's and BLAS's sums follow
-    the CPU's vector width: the noise would then depend on the machine in the last bit)."""
+    the CPU's vector width: the noise would then depend on the machine in the last bit); the lengths
+    are :func:`smoothcli.mesh.geometry.row_norms`, summed the same way."""
     out = a[:, 0] * b[:, 0]
     for k in range(1, a.shape[1]):
         out = out + a[:, k] * b[:, k]
@@ -114,7 +116,7 @@ def _curve_tangents(V, segments):
     n, d = V.shape
     seg = segments[segments[:, 0] != segments[:, 1]]
     t = V[seg[:, 1]] - V[seg[:, 0]]
-    length = np.sqrt(_dot_rows(t, t))
+    length = row_norms(t)
     seg, t = seg[length > 0], t[length > 0] / length[length > 0, None]  # a point twice has no direction
     ends = np.concatenate([seg[:, 0], seg[:, 1]])
     others = np.concatenate([seg[:, 1], seg[:, 0]])
@@ -126,7 +128,7 @@ def _curve_tangents(V, segments):
     sign = np.where(_dot_rows(dirs, ref[ends]) < 0, -1.0, 1.0)
     tangent = np.zeros((n, d))
     np.add.at(tangent, ends, sign[:, None] * dirs)  # in segment order: a fixed order of sums
-    norm = np.sqrt(_dot_rows(tangent, tangent))[:, None]
+    norm = row_norms(tangent)[:, None]
     return np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
 
 
@@ -156,7 +158,7 @@ def _directions(V, c, direction, rng):
         else:
             # a random direction in the normal (hyper)plane: project the tangent out of a random one
             normal = rand - _dot_rows(rand, tangent)[:, None] * tangent
-            norm = np.sqrt(_dot_rows(normal, normal))[:, None]
+            norm = row_norms(normal)[:, None]
             normal = np.divide(normal, norm, out=np.zeros_like(normal), where=norm > 1e-12)
             on_curve &= norm[:, 0] > 1e-12
         out[on_curve] = normal[on_curve]
