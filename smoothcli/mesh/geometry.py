@@ -422,16 +422,10 @@ def unit_scale(V) -> float:
     V = as_vertices(V)
     if not len(V) or not V.shape[1]:
         return 1.0
-    # each column's extremes (a NaN or an infinity among the coordinates shows in them), as floats:
-    # the scale of a small mesh costs a few numpy calls, not a dozen
-    half = 0.0
-    for j in range(V.shape[1]):
-        hi, lo = float(V[:, j].max()), float(V[:, j].min())
-        if not (math.isfinite(hi) and math.isfinite(lo)):
-            return 1.0
-        half = max(half, hi / 2.0 - lo / 2.0)  # halves: no overflow at 1e308
+    # halves: no overflow at 1e308 (a NaN or an infinity shows in the extremes: exponent 0, scale 1);
     # 2^1024 is past float64: a half-extent over 2^1023 takes 2^1023 (coordinates then within +-4)
-    return math.ldexp(1.0, min(math.frexp(half)[1], 1023)) if half > 0 else 1.0
+    half = _column_max(V) / 2.0 - _column_min(V) / 2.0
+    return math.ldexp(1.0, min(scale_exponent(half, always=True), 1023))
 
 
 def unit_scaled(V) -> np.ndarray:
