@@ -424,7 +424,8 @@ def unit_scale(V) -> float:
         return 1.0
     # halves: no overflow at 1e308 (a NaN or an infinity shows in the extremes: exponent 0, scale 1);
     # 2^1024 is past float64: a half-extent over 2^1023 takes 2^1023 (coordinates then within +-4)
-    half = _column_max(V) / 2.0 - _column_min(V) / 2.0
+    with np.errstate(invalid="ignore"):  # inf - inf: a NaN, the same scale 1, and no warning
+        half = _column_max(V) / 2.0 - _column_min(V) / 2.0
     return math.ldexp(1.0, min(scale_exponent(half, always=True), 1023))
 
 
